@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -31,6 +32,13 @@ def _out_dir(path: str, force: bool, what: str = "--out") -> Path:
         else:
             out.unlink()
     return out
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line of this run (``bayesaero ARGS``), recorded in the provenance of its results."""
+    from .provenance import command_line
+
+    return command_line(getattr(args, "argv", sys.argv[1:]), program="bayesaero")
 
 
 def _load(path: str):
@@ -75,7 +83,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError(Problem("command line", "give either a PLAN.toml or --builtin NAME"))
     plan = builtin_plan_path(args.builtin) if args.builtin else args.plan
     out = _out_dir(args.out, args.force)
-    campaign = simulate_to(plan, out, seed=args.seed, overwrite=True)
+    campaign = simulate_to(plan, out, seed=args.seed, overwrite=True, command=_command(args))
     print(f"wrote {out}: {len(campaign.trials)} trials of {campaign.vehicle.name} (seed {args.seed})")
     return 0
 
@@ -90,6 +98,10 @@ def cmd_predict(args: argparse.Namespace) -> int:
     out = _out_dir(args.out, args.force)
     solution = predict(campaign, coefficients, states)
     write_campaign(predicted_campaign(campaign, solution), out, overwrite=True)
+    from .provenance import write_provenance
+
+    write_provenance(out, command=_command(args), seed=None, campaign=str(Path(args.campaign).resolve()),
+                     coefficients=str(args.coefficients), states=str(args.states))
     print(f"wrote predictions of {len(solution.trials)} trials to {out}")
     return 0
 
@@ -106,7 +118,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
         args.campaign, out, parameters=_names(args.parameters), outputs=_names(args.outputs) or ("radar", "magnetometer"),
         trials=_names(args.trials), coefficients=args.coefficients, states=args.states, stage=args.stage,
         prior_known=_names(args.prior_known) or (), definition=args.definition, normalization=args.normalization,
-        gamma_max=args.gamma_max,
+        gamma_max=args.gamma_max, command=_command(args),
     )
     print(f"identifiable subset: {', '.join(result.identifiable_subset) or '(none)'}")
     print(f"insensitive (fail C1): {', '.join(result.insensitive) or '(none)'}")
@@ -115,24 +127,96 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    from .pipeline import run_fit
+    from .pipeline import close_run, open_run, run_fit
 
-    out = _out_dir(args.out, args.force)
-    doc = run_fit(args.campaign, args.strategy, out, parameters=args.parameters, command=" ".join(sys.argv))
+    clean, correct = getattr(args, "clean", True), getattr(args, "correct_clock", False)
+    campaign = _load(args.campaign)  # bad input is refused before --out is touched
+    settings = {"campaign": Path(args.campaign), "strategy": args.strategy, "parameters": args.parameters,
+                "clean": clean, "correct_clock": correct}
+    out = Path(args.out)
+    command = _command(args)
+    state = open_run(out, "fit", settings, force=args.force, command=command)
+    if state == "complete":
+        doc = json.loads((out / "estimates.json").read_text())
+        print(f"{out}: this fit is complete (nothing to do; --force to fit again)")
+    else:
+        # A fit takes seconds: an interrupted one is simply run again (its files are replaced atomically).
+        doc = run_fit(campaign, args.strategy, out, parameters=args.parameters, command=command,
+                      clean=clean, correct_clock=correct)
+        close_run(out)
+    if doc.get("data", {}).get("summary"):
+        print(doc["data"]["summary"])
     state = "converged" if doc.get("converged") else "NOT converged"
     print(f"{args.strategy} fit {state}; wrote {out / 'estimates.json'}")
     return 0 if doc.get("converged") else EXIT_NUMERICAL
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
-    from .bayes import run_sample
+    from .pipeline import close_run, open_run, run_sample
 
-    out = _out_dir(args.out, args.force)
-    diag = run_sample(args.campaign, out, draws=args.draws, tune=args.tune, chains=args.chains, seed=args.seed,
-                      sampler=args.sampler, init=args.init, likelihood=args.likelihood,
-                      free="all" if args.parameters == "all" else _names(args.parameters))
-    print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s")}))
+    free = "all" if args.parameters == "all" else _names(args.parameters)
+    settings = {"campaign": Path(args.campaign), "draws": args.draws, "tune": args.tune, "chains": args.chains,
+                "seed": args.seed, "sampler": args.sampler, "init": None if args.init is None else Path(args.init),
+                "likelihood": args.likelihood, "parameters": free, "predictive": args.predictive}
+    command = _command(args)
+    campaign = _load(args.campaign)  # bad input is refused before --out is touched
+    if isinstance(free, list):
+        from .vehicle import check_parameters
+
+        check_parameters(free, campaign.vehicle)
+    if args.init is not None:
+        from .bayes.model import read_init
+
+        read_init(args.init)
+    state = open_run(args.out, "sample", settings, force=args.force, command=command, seed=args.seed)
+    out = Path(args.out)
+    if state == "complete":
+        diag = json.loads((out / "diagnostics.json").read_text())
+        print(f"{out}: this run is complete (nothing to do; --force to sample again)")
+    else:
+        if state == "resume":
+            print(f"{out}: resuming (finished chains and the start fit are reused)", file=sys.stderr)
+        diag = run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains, seed=args.seed,
+                          sampler=args.sampler, init=args.init, likelihood=args.likelihood, free=free,
+                          predictive=args.predictive, cores=args.cores, command=command)
+        close_run(out)
+    print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s",
+                                                          "resumed_chains")}))
     print(f"wrote {out / 'posterior.nc'}, {out / 'estimates.json'}, {out / 'diagnostics.json'}")
+    if not diag.get("converged", False):
+        print("posterior NOT converged: " + "; ".join(diag.get("problems", [])), file=sys.stderr)
+        return EXIT_NUMERICAL
+    for w in diag.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
+    return 0
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    from .bayes.sweep import load_sweep
+    from .pipeline import close_run, open_run, run_sensitivity
+
+    sweep = load_sweep(args.sweep)  # bad sweep files and campaigns are refused before anything is written
+    campaign = _load(args.campaign)
+    from .bayes.sweep import model_options
+
+    for v in sweep.variants:
+        model_options(v, campaign)
+    settings = {"campaign": Path(args.campaign), "sweep": Path(args.sweep), "study": sweep.settings()}
+    command = _command(args)
+    state = open_run(args.out, "sensitivity", settings, force=args.force, command=command, seed=sweep.seed)
+    out = Path(args.out)
+    if state == "complete":
+        summary = json.loads((out / "sensitivity.json").read_text())
+        print(f"{out}: this study is complete (nothing to do; --force to run it again)")
+    else:
+        if state == "resume":
+            print(f"{out}: resuming (finished variants are kept)", file=sys.stderr)
+        summary = run_sensitivity(campaign, args.sweep, out, cores=args.cores, command=command,
+                                  progress=lambda line: print(line, file=sys.stderr))
+        close_run(out)
+    print(f"prior-sensitive weights (shift > {summary['limits']['shift_sd']} sd or sd ratio beyond "
+          f"{summary['limits']['sd_ratio']}): {', '.join(summary['prior_sensitive']) or '(none)'}")
+    print(f"wrote {out / 'sensitivity.json'}")
     return 0
 
 
@@ -140,14 +224,107 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
     out = _out_dir(args.out, args.force)
-    for line in run_demo(out, seed=args.seed):
+    for line in run_demo(out, seed=args.seed, command=_command(args)):
         print(line)
     return 0
 
 
+# ---------------------------------------------------------------------------- option types
+# argparse calls these on an option's text; an ArgumentTypeError is reported as
+# "bayesaero sample: error: argument --draws: must be a positive integer, got '0'" with
+# exit status 2 (never a traceback).
+MAX_SEED = 2**32 - 1
+
+
+def _integer(text: str, low: int, what: str, high: int | None = None) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < low or (high is not None and value > high):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (--draws, --chains, --cores)."""
+    return _integer(text, 1, "a positive integer")
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0 (--tune, --predictive)."""
+    return _integer(text, 0, "an integer >= 0")
+
+
+def seed_int(text: str) -> int:
+    """A random seed, 0 ... 2^32 - 1."""
+    return _integer(text, 0, f"an integer from 0 to {MAX_SEED}", MAX_SEED)
+
+
+def gamma_bound(text: str) -> float:
+    """A collinearity bound: a finite number >= 1 (gamma_K is never below 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 1 (a collinearity index is at least 1), got {text!r}")
+    return value
+
+
+def name_list(text: str) -> str:
+    """A comma-separated list of at least one name, none twice (checked against the campaign later)."""
+    names = [n.strip() for n in text.split(",")]
+    if not any(names) or not all(names):
+        raise argparse.ArgumentTypeError(f"must be a comma-separated list of names without empty items, got {text!r}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise argparse.ArgumentTypeError(f"names {', '.join(twice)} given twice in {text!r}")
+    return text
+
+
+def output_list(text: str) -> str:
+    """--outputs: names of output groups (radar, magnetometer, hx, hy, hz)."""
+    from .identifiability.analysis import OUTPUT_GROUPS
+
+    unknown = [n.strip() for n in name_list(text).split(",") if n.strip() not in OUTPUT_GROUPS]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown output {', '.join(map(repr, unknown))}; choose among {', '.join(OUTPUT_GROUPS)}")
+    return text
+
+
+def existing_file(text: str) -> str:
+    """A path to an existing file (not a folder)."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"file not found: {text!r}")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"must be a file, got the folder {text!r}")
+    return text
+
+
+def states_spec(text: str) -> str:
+    """--states: 'truth' or an existing results file."""
+    return text if text == "truth" else existing_file(text)
+
+
+def out_folder(text: str) -> str:
+    """--out: a folder to write; refused when it, or a folder above it, is a file."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty path")
+    path = Path(text)
+    for p in (path, *path.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise argparse.ArgumentTypeError(f"must be a folder, got the file {text!r}" if p == path else
+                                                 f"cannot be created: {str(p)!r} is a file")
+            break
+    return text
+
+
 def _output_options(p: argparse.ArgumentParser, what: str = "folder to write") -> None:
     """--out and --force: results are never written over without being asked."""
-    p.add_argument("--out", required=True, help=what)
+    p.add_argument("--out", required=True, type=out_folder, help=what)
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
 
 
@@ -169,18 +346,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate a campaign from a plan",
                        description="Write a complete simulated campaign (with truth.toml and [truth] blocks).")
-    p.add_argument("plan", nargs="?", help="plan file (TOML)")
+    p.add_argument("plan", nargs="?", type=existing_file, help="plan file (TOML)")
     p.add_argument("--builtin", choices=["basic-finner", "space-probe"], help="a built-in plan (thesis test matrices)")
     _output_options(p, "campaign folder to write")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("predict", help="predict the signals of a campaign",
                        description="Write per trial radar.csv and magnetometer.csv predicted at the measured "
                                    "time stamps (as a campaign folder).")
     p.add_argument("campaign", help="campaign folder")
-    p.add_argument("--coefficients", required=True, help="coefficient tables (TOML, DATA_FORMAT.md layout)")
-    p.add_argument("--states", default="truth", help="'truth' (the [truth] blocks) or a results file "
+    p.add_argument("--coefficients", required=True, type=existing_file, help="coefficient tables (TOML, DATA_FORMAT.md layout)")
+    p.add_argument("--states", default="truth", type=states_spec, help="'truth' (the [truth] blocks) or a results file "
                                                     "(estimates.json, or TOML with a table per trial)")
     _output_options(p)
     p.set_defaults(func=cmd_predict)
@@ -189,19 +366,19 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Sensitivity measures, Fisher information and collinearity indices gamma_K of "
                                    "all parameter subsets (thesis 3.4.2), for one trial or several.")
     p.add_argument("campaign", help="campaign folder")
-    p.add_argument("--parameters", help="comma-separated parameter names (default: all of the vehicle description)")
-    p.add_argument("--outputs", help="comma-separated: radar, magnetometer (or hx, hy, hz); default both")
-    p.add_argument("--trials", help="comma-separated trial ids (default all)")
-    p.add_argument("--coefficients", help="coefficient tables (TOML) at which to evaluate (default truth.toml or nominal)")
-    p.add_argument("--states", default="truth", help="'truth' or a results file with initial states")
+    p.add_argument("--parameters", type=name_list, help="comma-separated parameter names (default: all of the vehicle description)")
+    p.add_argument("--outputs", type=output_list, help="comma-separated: radar, magnetometer (or hx, hy, hz); default both")
+    p.add_argument("--trials", type=name_list, help="comma-separated trial ids (default all)")
+    p.add_argument("--coefficients", type=existing_file, help="coefficient tables (TOML) at which to evaluate (default truth.toml or nominal)")
+    p.add_argument("--states", default="truth", type=states_spec, help="'truth' or a results file with initial states")
     p.add_argument("--stage", choices=["combined", "initial", "aero"], default=None,
                    help="two-stage analysis: initial conditions with aero fixed, or aero with x0 fixed")
-    p.add_argument("--prior-known", dest="prior_known", help="comma-separated parameters fixed first (prior knowledge)")
+    p.add_argument("--prior-known", dest="prior_known", type=name_list, help="comma-separated parameters fixed first (prior knowledge)")
     p.add_argument("--definition", choices=["condition", "brun"], default="condition",
                    help="collinearity index: thesis eq. 3.16 (condition) or Brun et al. 2002")
     p.add_argument("--normalization", choices=["mean_abs", "noise", "pointwise"], default="mean_abs",
                    help="sensitivity normalization (default: by the output's mean absolute value)")
-    p.add_argument("--gamma-max", dest="gamma_max", type=float, default=100.0,
+    p.add_argument("--gamma-max", dest="gamma_max", type=gamma_bound, default=100.0,
                    help="collinearity bound of an identifiable subset (default 100, the 'moderate' threshold)")
     _output_options(p)
     p.set_defaults(func=cmd_identifiability)
@@ -212,7 +389,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "automatic first guesses and Cramer-Rao bounds; writes estimates.json.")
     p.add_argument("campaign", help="campaign folder")
     p.add_argument("--strategy", choices=["single", "multiple"], default="multiple")
-    p.add_argument("--parameters", help="multiple: comma-separated weights (CD0,Cma1,...); single: coefficients (CD,Cma)")
+    p.add_argument("--parameters", type=name_list, help="multiple: comma-separated weights (CD0,Cma1,...); single: coefficients (CD,Cma)")
+    p.add_argument("--no-clean", dest="clean", action="store_false",
+                   help="fit spike and clipped samples as measured (default: blank them; docs/FAULTS.md)")
+    p.add_argument("--correct-clock", dest="correct_clock", action="store_true",
+                   help="shift the radar time stamps of trials with a flagged radar clock offset and fit again")
     _output_options(p)
     p.set_defaults(func=cmd_fit)
 
@@ -221,22 +402,37 @@ def build_parser() -> argparse.ArgumentParser:
                                    "conditions and noise; writes posterior.nc, estimates.json, diagnostics.json.")
     p.add_argument("campaign", help="campaign folder")
     _output_options(p)
-    p.add_argument("--draws", type=int, default=1000)
-    p.add_argument("--tune", type=int, default=1000)
-    p.add_argument("--chains", type=int, default=2)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--draws", type=positive_int, default=1000)
+    p.add_argument("--tune", type=nonnegative_int, default=1000)
+    p.add_argument("--chains", type=positive_int, default=2)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--sampler", choices=["nutpie", "pymc"], default="nutpie")
-    p.add_argument("--init", help="estimates.json of a least-squares fit (start and scale)")
+    p.add_argument("--init", type=existing_file, help="estimates.json of a least-squares fit (start and scale); default: run the "
+                                  "multiple fit first (DIR/fit)")
+    p.add_argument("--predictive", type=nonnegative_int, default=0, metavar="N",
+                   help="also draw N posterior predictive signals (group posterior_predictive, predictive "
+                        "coverage in diagnostics.json, figures/predictive_<trial>.png)")
+    p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (default: min(chains, CPUs))")
     p.add_argument("--likelihood", choices=["normal", "student_t"], default="normal",
                    help="student_t is robust to outliers such as sky-screen spikes")
-    p.add_argument("--parameters", help="comma-separated free aerodynamic weights, or 'all' (default: the fit's set, "
+    p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (default: the fit's set, "
                                         "the vehicle's [fit] parameters or its Mach terms)")
     p.set_defaults(func=cmd_sample)
 
+    p = sub.add_parser("sensitivity", help="prior-sensitivity study: posterior variants from a sweep file",
+                       description="Re-estimate the campaign posterior for every [[variant]] of a sweep file "
+                                   "(prior widths, no CFD priors, Student-t, no hierarchy ...; Laplace or NUTS) and "
+                                   "report how far each weight moves in baseline sds. Interrupted studies resume.")
+    p.add_argument("campaign", help="campaign folder")
+    p.add_argument("--sweep", required=True, type=existing_file, help="sweep file (TOML; example models/sweeps/prior_sensitivity.toml)")
+    _output_options(p)
+    p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (method nuts)")
+    p.set_defaults(func=cmd_sensitivity)
+
     p = sub.add_parser("demo", help="the main job on the built-in Basic Finner campaign",
                        description="Simulate the built-in Basic Finner campaign, predict it and write plots.")
-    p.add_argument("--out", default="reports/demo", help="report folder (default reports/demo)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="reports/demo", type=out_folder, help="report folder (default reports/demo)")
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
     p.set_defaults(func=cmd_demo)
     return parser
@@ -245,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded in the results' provenance
     try:
         return args.func(args)
     except InputError as exc:
@@ -256,6 +453,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NUMERICAL
     except BayesaeroError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as exc:  # a file that cannot be read or written (permissions, disk full, a file for a folder)
+        print(f"{exc.filename or 'error'}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("interrupted: finished files are complete (written atomically)", file=sys.stderr)

@@ -6,6 +6,9 @@ true coefficients and initial states (``<out>/prediction``), drawn like thesis f
 4.13-4.24 (``<out>/*.png``, ``index.html``, ``summary.json``), analysed for a posteriori
 identifiability of the aerodynamic weights (``<out>/identifiability``) and fitted by the
 multiple fit from automatic first guesses (``<out>/fit``: ``estimates.json``, residuals).
+``<out>/provenance.json`` records the command, the package versions and the seed
+(:mod:`bayesaero.provenance`); so do the campaign, ``identifiability.json`` and
+``estimates.json``.
 """
 
 from __future__ import annotations
@@ -16,27 +19,35 @@ from typing import Iterator
 from .campaign import load_campaign, write_campaign
 from .pipeline import run_fit, run_identifiability
 from .predict import predict, predicted_campaign, truth_states
+from .provenance import write_provenance
 from .simulate import builtin_plan_path, simulate_to
 
 
-def run_demo(out: str | Path, seed: int = 0) -> Iterator[str]:
-    """Run the demo into ``out``; yields progress lines."""
+def run_demo(out: str | Path, seed: int = 0, command: str | None = None) -> Iterator[str]:
+    """Run the demo into ``out``; yields progress lines.
+
+    ``command`` (default ``"bayesaero demo --seed SEED"``) is recorded with the seed in
+    every result's provenance.
+    """
     from .report import write_flight_report
 
     out = Path(out)
-    simulate_to(builtin_plan_path("basic-finner"), out / "campaign", seed=seed, overwrite=True)
+    command = f"bayesaero demo --seed {seed}" if command is None else command
+    write_provenance(out, command=command, seed=seed)
+    simulate_to(builtin_plan_path("basic-finner"), out / "campaign", seed=seed, overwrite=True, command=command)
     yield f"simulated the built-in Basic Finner campaign -> {out / 'campaign'}"
     campaign = load_campaign(out / "campaign")
     yield f"checked: {len(campaign.trials)} trials, vehicle {campaign.vehicle.name}"
     solution = predict(campaign, campaign.truth, truth_states(campaign), state_samples=3000)
     write_campaign(predicted_campaign(campaign, solution), out / "prediction", overwrite=True)
+    write_provenance(out / "prediction", command=command, seed=None)  # from the truth: no random numbers
     yield f"predicted at the measured time stamps -> {out / 'prediction'}"
     files = write_flight_report(campaign, solution.trials, out, title="Basic Finner, built-in campaign")
     yield f"report: {len(files)} files -> {out / 'index.html'}"
-    ident = run_identifiability(campaign, out / "identifiability", stage="aero")
+    ident = run_identifiability(campaign, out / "identifiability", stage="aero", command=command)
     yield (f"identifiability (aero weights, x0 fixed): identifiable subset {', '.join(ident.identifiable_subset)}; "
            f"insensitive {', '.join(ident.insensitive) or 'none'} -> {out / 'identifiability'}")
-    doc = run_fit(campaign, "multiple", out / "fit", command="bayesaero demo")
+    doc = run_fit(campaign, "multiple", out / "fit", command=command)
     worst = max((abs(p["estimate"] - campaign.truth.values[n]) / p["sd"] for n, p in doc["parameters"].items()
                  if p.get("sd")), default=float("nan"))
     yield (f"multiple fit {'converged' if doc['converged'] else 'NOT converged'} in {doc['iterations']} iterations; "

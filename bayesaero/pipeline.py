@@ -16,21 +16,23 @@ from .identifiability.analysis import IdentifiabilityResult, analyse, write_iden
 from .predict import cli_states, load_coefficients
 
 
-def write_identifiability(result: IdentifiabilityResult, out_dir: str | os.PathLike, *, dpi: float = 100.0) -> list[Path]:
+def write_identifiability(result: IdentifiabilityResult, out_dir: str | os.PathLike, *, dpi: float = 100.0,
+                          command: str | None = None) -> list[Path]:
     """Write ``identifiability.json``, ``collinearity.png`` and ``sensitivity_measures.png``.
 
-    Every file is written atomically. Returns the paths, JSON first.
+    Every file is written atomically. Returns the paths, JSON first. ``command`` is
+    recorded in the JSON's ``provenance`` (default ``sys.argv``).
     """
     from .report.identifiability import write_identifiability_figures
 
-    path = write_identifiability_json(result, out_dir)
+    path = write_identifiability_json(result, out_dir, command=command)
     return [path] + write_identifiability_figures(result.to_dict(), Path(out_dir), gammas=result.collinearity.gammas, dpi=dpi)
 
 
 def run_identifiability(
     campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLike, *, parameters: Sequence[str] | str | None = None,
     outputs: Sequence[str] | str = ("radar", "magnetometer"), trials: Sequence[str] | str | None = None,
-    coefficients: str | os.PathLike | None = None, states: str = "truth", **options: Any,
+    coefficients: str | os.PathLike | None = None, states: str = "truth", command: str | None = None, **options: Any,
 ) -> IdentifiabilityResult:
     """Back end of ``bayesaero identifiability``: load, analyse, write ``out_dir``.
 
@@ -47,6 +49,8 @@ def run_identifiability(
         or the vehicle's nominal tables.
     states : str
         ``"truth"`` or a results file with the initial states (as ``bayesaero predict``).
+    command : str, optional
+        Recorded in the ``provenance`` of ``identifiability.json`` (default ``sys.argv``).
     **options
         Any other option of :func:`~bayesaero.identifiability.analyse`.
     """
@@ -55,31 +59,304 @@ def run_identifiability(
     values = load_coefficients(coefficients, campaign) if coefficients is not None else None
     x0 = cli_states(states, campaign) if states != "truth" else None
     result = analyse(campaign, parameters=parameters, outputs=outputs, trials=trials, values=values, x0=x0, **options)
-    write_identifiability(result, out_dir)
+    write_identifiability(result, out_dir, command=command)
     return result
 
 
 def run_fit(campaign_path_or_campaign: str | os.PathLike | Campaign, strategy: str, out_dir: str | os.PathLike,
             parameters: str | Sequence[str] | None = None, *, solver=None, options: Mapping[str, Any] | None = None,
-            plots: bool = True, command: str | None = None) -> dict:
-    """Back end of ``bayesaero fit``: fit, write ``estimates.json``, predictions and figures.
+            plots: bool = True, command: str | None = None, clean: bool = True, correct_clock: bool = False) -> dict:
+    """Back end of ``bayesaero fit``: diagnose, clean, fit, write ``estimates.json``, predictions and figures.
 
     See :func:`bayesaero.fit.fit_campaign` for the parameters; ``plots`` adds the
     residual figures per trial (``residuals/``) and the coefficient and correlation
     figures. Returns the ``estimates.json`` document.
+
+    Data faults (docs/FAULTS.md) are acted on first
+    (:func:`bayesaero.campaign.faults.prepare_campaign`): a trial with too few samples is
+    refused (:class:`~bayesaero.errors.InputError` naming trial, file and rule); with
+    ``clean`` (default) spike and clipped samples are blanked and the cleaned campaign is
+    fitted (its predictions and figures too). After the fit the radar clock offset of
+    every trial relative to its magnetometer is estimated
+    (:func:`~bayesaero.campaign.faults.fitted_clock_offsets`); with ``correct_clock`` the
+    radar stamps of flagged trials are shifted by the estimate and the campaign is fitted
+    again. ``estimates.json`` gets the report under ``"data"`` and one line per finding
+    and flagged offset in ``"notes"``.
     """
+    from .campaign.faults import fitted_clock_offsets, prepare_campaign, shift_radar_clock
+    from .errors import InputError, Problem
     from .fit import fit_campaign
     from .fit.derived import figure_data
+    from .fit.results import ESTIMATES_FILE, STRATEGIES, write_estimates
 
-    fit, doc, solutions = fit_campaign(campaign_path_or_campaign, strategy, out_dir, parameters, solver=solver,
-                                       options=options, command=command)
+    if strategy not in STRATEGIES:  # before loading, so that the option is what is named
+        raise InputError(Problem("--strategy", f"must be one of {', '.join(STRATEGIES)}, got {strategy!r}", key="strategy"))
+    campaign = (campaign_path_or_campaign if isinstance(campaign_path_or_campaign, Campaign)
+                else load_campaign(campaign_path_or_campaign))
+    prepared, report = prepare_campaign(campaign, clean=clean)
+
+    def fit_once(c: Campaign):
+        return fit_campaign(c, strategy, out_dir, parameters, solver=solver, options=options, command=command)
+
+    fit, doc, solutions = fit_once(prepared)
+    report = report.with_clock_offsets(fitted_clock_offsets(fit, report.thresholds, seed=report.trigger_flagged))
+    if correct_clock and report.clock_flagged:
+        shift = {t: report.clock_offsets[t]["radar_offset_s"] for t in report.clock_flagged}
+        prepared = shift_radar_clock(prepared, shift)
+        fit, doc, solutions = fit_once(prepared)
+        report = report.with_clock_correction(shift, fitted_clock_offsets(fit, report.thresholds, seed=tuple(shift)))
+    doc["data"] = report.as_dict()
+    doc["notes"] = list(doc.get("notes") or []) + report.notes()
+    write_estimates(Path(out_dir) / ESTIMATES_FILE, doc)
     if plots:
         from .report.fit import write_fit_figures
         from .report.flight import write_flight_report
 
-        campaign = campaign_path_or_campaign if isinstance(campaign_path_or_campaign, Campaign) else load_campaign(campaign_path_or_campaign)
-        title = f"{campaign.name}: {strategy} fit"
+        title = f"{prepared.name}: {strategy} fit"
         out = Path(out_dir)
-        write_flight_report(campaign, solutions, out / "residuals", title=title)
+        write_flight_report(prepared, solutions, out / "residuals", title=title)
         write_fit_figures(out, figure_data(fit, title))
     return doc
+
+
+# ------------------------------------------------------------------ resumable result folders
+#: Manifest of a resumable job's result folder: job, settings, provenance, status.
+RUN_FILE = "run.json"
+
+
+def _canonical(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """Settings as JSON values (paths absolute), so two runs compare equal when they mean the same."""
+    import json
+
+    def conv(v):
+        if isinstance(v, os.PathLike):
+            return str(Path(v).resolve())
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        return v
+
+    return json.loads(json.dumps({k: conv(v) for k, v in settings.items()}, default=str))
+
+
+def open_run(out_dir: str | os.PathLike, job: str, settings: Mapping[str, Any], *, force: bool = False,
+             command: str | None = None, seed: int | None = None) -> str:
+    """Prepare the result folder of a resumable job (fit, sample, sensitivity).
+
+    ``out_dir`` absent or empty: a new run. A folder holding this job's ``run.json`` with
+    the same settings: the run is resumed (finished results are kept and not recomputed),
+    or is already complete. Anything else is refused unless ``force`` (then emptied), so
+    results are never overwritten by accident.
+
+    Returns
+    -------
+    {"new", "resume", "complete"}
+
+    Raises
+    ------
+    InputError
+        Naming ``--out`` and the rule (and the settings that differ).
+    """
+    import json
+    import shutil
+
+    from .errors import InputError, Problem
+    from .provenance import provenance
+    from .tomlfile import write_atomic
+
+    out = Path(out_dir)
+    want = _canonical(settings)
+    manifest = out / RUN_FILE
+    state = "new"
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        old = None
+        if manifest.is_file():
+            try:
+                old = json.loads(manifest.read_text())
+            except (OSError, ValueError):
+                old = None
+        same = isinstance(old, dict) and old.get("job") == job and old.get("settings") == want
+        if same and not force:
+            state = "complete" if old.get("status") == "complete" else "resume"
+        elif force:
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        elif isinstance(old, dict) and old.get("job") == job:
+            diff = sorted(k for k in set(want) | set(old.get("settings", {}))
+                          if want.get(k) != old.get("settings", {}).get(k))
+            raise InputError(Problem(str(out), f"--out holds a {job} run with other settings ({', '.join(diff)}): "
+                                                "re-run with the same options to resume, choose another folder or "
+                                                "pass --force", key="--out"))
+        else:
+            raise InputError(Problem(str(out), "--out exists and is not empty: choose another folder or pass --force",
+                                     key="--out"))
+    out.mkdir(parents=True, exist_ok=True)
+    if state != "complete":
+        doc = {"job": job, "settings": want, "status": "running", "provenance": provenance(command, seed)}
+        write_atomic(manifest, lambda p: p.write_text(json.dumps(doc, indent=2, default=str)))
+    return state
+
+
+def close_run(out_dir: str | os.PathLike) -> None:
+    """Mark a result folder's run complete (its results are all written)."""
+    import json
+
+    from .tomlfile import write_atomic
+
+    manifest = Path(out_dir) / RUN_FILE
+    doc = json.loads(manifest.read_text())
+    doc["status"] = "complete"
+    write_atomic(manifest, lambda p: p.write_text(json.dumps(doc, indent=2, default=str)))
+
+
+# ------------------------------------------------------------------ sampling job
+def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLike, *, draws: int = 1000,
+               tune: int = 1000, chains: int = 2, seed: int = 0, sampler: str = "nutpie",
+               init: str | os.PathLike | None = None, predictive: int = 0, cores: int | None = None,
+               command: str | None = None, plots: bool = True, clean: bool = True, **model_kwargs: Any) -> dict:
+    """Back end of ``bayesaero sample``: least-squares start, posterior, files and figures.
+
+    0. The data faults are handled as by the fit (:func:`run_fit`; ``clean``): the report
+       goes into ``estimates.json`` under ``"data"`` and ``"notes"``.
+
+    1. Without ``init`` the multiple fit of the same free weights runs first
+       (``out_dir/fit/estimates.json``, kept for a re-run); its estimates start the chains
+       and its Cramer-Rao sds scale them.
+       A fit that did not converge is not used: the sampler then starts from the nominal
+       weights (said in ``estimates.json`` under ``start``).
+    2. Sampling (:func:`bayesaero.bayes.sample.sample`): finished chains are checkpointed
+       in ``out_dir/chains`` and reused by a re-run with the same settings.
+    3. ``posterior.nc``, ``estimates.json``, ``diagnostics.json``,
+       ``posterior_identifiability.json`` and, with ``plots``, the figures in
+       ``out_dir/figures`` (correlation, contraction, Cmq bands, predictive bands).
+
+    Returns the diagnostics (with ``converged`` and ``problems``).
+    """
+    import json
+
+    from .bayes.posterior import identifiability
+    from .bayes.predictive import predictive_check
+    from .bayes.sample import sample
+    from .provenance import provenance
+
+    from .bayes.sample import write_json
+    from .campaign.faults import prepare_campaign
+
+    if not isinstance(campaign, Campaign):
+        campaign = load_campaign(campaign)
+    out = Path(out_dir)
+    prov = provenance(command, seed, campaign=str(campaign.path) if getattr(campaign, "path", None) else campaign.name)
+    # The same data as the fit: refused trials, spikes and clipped samples blanked (docs/FAULTS.md).
+    campaign, report = prepare_campaign(campaign, clean=clean)
+    start_note = None
+    if init is None:
+        init = _start_fit(campaign, out, model_kwargs.get("free"), command)
+        if init is None:
+            start_note = "the least-squares fit did not converge: sampling started from the nominal weights"
+    tree = sample(campaign, out, draws=draws, tune=tune, chains=chains, seed=seed, sampler=sampler, init=init,
+                  cores=cores, predictive=predictive, provenance=prov, **model_kwargs)
+    diag = json.loads((out / "diagnostics.json").read_text())
+    est = json.loads((out / "estimates.json").read_text())
+    est["data"] = report.as_dict()
+    est["notes"] = list(est.get("notes") or []) + report.notes() + ([start_note] if start_note else [])
+    write_json(out / "estimates.json", est)
+    if start_note:
+        diag.setdefault("warnings", []).append(start_note)
+        write_json(out / "diagnostics.json", diag)
+    if plots:
+        from .bayes.priors import FlightEnvelope, envelopes
+        from .report.posterior import write_posterior_figures
+
+        names = json.loads((out / "posterior_identifiability.json").read_text())["names"]
+        ident = identifiability(tree, names)
+        envs = {e.coefficient: e for e in envelopes(campaign.vehicle, FlightEnvelope.of_campaign(campaign))}
+        check = None
+        if "posterior_predictive" in tree.children:
+            check = predictive_check(tree["posterior_predictive"].to_dataset(), tree["observed_data"].to_dataset())
+        truth = campaign.truth.vector if getattr(campaign, "truth", None) is not None else None
+        write_posterior_figures(ident, out / "figures", tree=tree, aero=campaign.vehicle.aero,
+                                envelope=envs.get("Cmq"), truth=truth, predictive=check)
+    return diag
+
+
+# ------------------------------------------------------------------ prior-sensitivity job
+def _start_fit(campaign: Campaign, out: Path, free, command: str | None) -> Path | None:
+    """The multiple fit that starts and scales a posterior, run once into ``out/fit`` (kept).
+
+    Returns its ``estimates.json``, or None when the fit did not converge.
+    """
+    import json
+
+    path = out / "fit" / "estimates.json"
+    if not path.is_file():
+        run_fit(campaign, "multiple", out / "fit", list(free) if free is not None and free != "all" else None,
+                plots=False, command=command)
+    return path if json.loads(path.read_text()).get("converged") else None
+
+
+def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.PathLike, out_dir: str | os.PathLike, *,
+                    cores: int | None = None, command: str | None = None, plots: bool = True,
+                    progress=None) -> dict:
+    """Back end of ``bayesaero sensitivity``: every variant of a sweep file, then the comparison.
+
+    Each variant (:mod:`bayesaero.bayes.sweep`) is estimated by the sweep's method
+    (Laplace or NUTS) from the same least-squares start (``out_dir/fit``) and written to
+    ``out_dir/variants/<name>/`` (``estimates.json``, and for NUTS the whole sampling
+    output); a variant counts as finished when its ``variant.json`` exists, so an
+    interrupted study keeps the finished variants and a re-run computes only the others
+    (a NUTS variant also reuses its finished chains). Then ``sensitivity.json`` (shifts in
+    baseline sds, sd ratios, the prior-sensitive weights) and ``prior_sensitivity.png``.
+    """
+    import json
+
+    from .bayes.laplace import laplace
+    from .bayes.model import build_model
+    from .bayes.sample import estimates, sample, write_json
+    from .bayes.sweep import compare, load_sweep, model_options
+    from .provenance import provenance
+
+    from .campaign.faults import prepare_campaign
+
+    sw = load_sweep(sweep)
+    if not isinstance(campaign, Campaign):
+        campaign = load_campaign(campaign)
+    campaign, _ = prepare_campaign(campaign)  # the same data as fit and sample
+    out = Path(out_dir)
+    prov = provenance(command, sw.seed, sweep=str(Path(sweep).resolve()))
+    results, timing = {}, {}
+    for v in sw.variants:
+        vdir = out / "variants" / v.name
+        marker = vdir / "variant.json"
+        if marker.is_file():
+            results[v.name] = json.loads((vdir / "estimates.json").read_text())
+            timing[v.name] = json.loads(marker.read_text()).get("wall_time_s")
+            if progress:
+                progress(f"{v.name}: finished before (kept)")
+            continue
+        opts = model_options(v, campaign)
+        init = _start_fit(campaign, out, opts.get("free"), command)
+        import time
+
+        t0 = time.perf_counter()
+        if sw.method == "nuts":
+            sample(campaign, vdir, draws=sw.draws, tune=sw.tune, chains=sw.chains, seed=sw.seed, init=init,
+                   cores=cores, provenance=prov, **opts)
+            est = json.loads((vdir / "estimates.json").read_text())
+        else:
+            model = build_model(campaign, init=init, **opts)
+            tree = laplace(model, draws=sw.draws, seed=sw.seed)
+            est = estimates(model, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
+                                            "optimizer": tree.attrs["optimizer"], "provenance": prov}
+            vdir.mkdir(parents=True, exist_ok=True)
+            write_json(vdir / "estimates.json", est)
+        timing[v.name] = time.perf_counter() - t0
+        write_json(marker, {"name": v.name, "method": sw.method, "status": "complete", "wall_time_s": timing[v.name]})
+        results[v.name] = est
+        if progress:
+            progress(f"{v.name}: done in {timing[v.name]:.1f} s")
+    summary = compare(results, sw.baseline) | {"method": sw.method, "wall_time_s": timing, "provenance": prov}
+    write_json(out / "sensitivity.json", summary)
+    if plots:
+        from .report.flight import save_figure_atomic
+        from .report.posterior import plot_prior_sensitivity
+
+        save_figure_atomic(plot_prior_sensitivity(summary), out / "prior_sensitivity.png", 120.0)
+    return summary

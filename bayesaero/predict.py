@@ -10,6 +10,7 @@ or a TOML file with one table per trial (``[case1]`` ``V0 = ...``, SI and rad).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Mapping
@@ -39,33 +40,70 @@ def load_coefficients(path: str | Path, campaign: Campaign | None = None) -> Aer
     return desc
 
 
+def _finite_number(value: object) -> float | None:
+    """``float(value)`` for a finite number that is not a boolean, else None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the float range
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _read_json(path: Path) -> object:
+    if not path.is_file():
+        raise InputError(Problem(str(path), "must be a file, got a folder" if path.is_dir() else "file is missing"))
+    try:
+        return json.loads(path.read_bytes().decode("utf-8-sig"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(Problem(str(path), f"cannot be read as UTF-8 text ({exc})")) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(Problem(str(path), f"is not valid JSON: {exc.msg}", exc.lineno)) from None
+    except RecursionError:
+        raise InputError(Problem(str(path), "is not valid JSON: nested too deeply")) from None
+
+
 def load_states(path: str | Path, campaign: Campaign) -> dict[str, np.ndarray]:
-    """Initial states per trial from ``estimates.json`` or a TOML table per trial."""
+    """Initial states per trial from ``estimates.json`` or a TOML table per trial.
+
+    Every trial of the campaign needs all of ``INITIAL_STATE_NAMES`` as finite numbers
+    (SI, rad); tables of other trials are ignored (a results file of a larger campaign).
+    """
     path = Path(path)
     problems = ProblemCollector()
     if path.suffix == ".json":
-        try:
-            data = json.loads(path.read_text())
-            trials = data["trials"]
-            raw = {tid: {n: t[n]["estimate"] if isinstance(t[n], Mapping) else t[n] for n in INITIAL_STATE_NAMES if n in t}
-                   for tid, t in trials.items()}
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise InputError(Problem(str(path), f"not a results file with trials.<id>.<state>.estimate ({exc})")) from None
+        data = _read_json(path)
+        trials = data.get("trials") if isinstance(data, Mapping) else None
+        if not isinstance(trials, Mapping):
+            raise InputError(Problem(str(path), "not a results file: needs an object trials.<id>.<state>.estimate", key="trials"))
+        raw: Mapping = {tid: {n: v.get("estimate") if isinstance(v, Mapping) else v for n, v in t.items()}
+                        if isinstance(t, Mapping) else t for tid, t in trials.items()}
+        prefix, suffix = "trials.", ".estimate"
         line_of = lambda key: None  # noqa: E731
     else:
         doc = TomlDocument(path)
-        raw, line_of = doc.data, doc.line_of
+        raw, line_of, prefix, suffix = doc.data, doc.line_of, "", ""
     out: dict[str, np.ndarray] = {}
     for tid in campaign.trials:
+        key = prefix + tid
         table = raw.get(tid)
         if not isinstance(table, Mapping):
-            problems.add(path, "no initial state for this trial", line_of(tid), tid)
+            problems.add(path, "no initial state for this trial" if table is None else "must be a table of initial states",
+                         line_of(key), key)
             continue
-        missing = [n for n in INITIAL_STATE_NAMES if not isinstance(table.get(n), (int, float)) or isinstance(table.get(n), bool)]
+        missing = [n for n in INITIAL_STATE_NAMES if table.get(n) is None]
         if missing:
-            problems.add(path, f"missing or non-numeric initial states: {', '.join(missing)}", line_of(tid), tid)
-            continue
-        out[tid] = np.array([float(table[n]) for n in INITIAL_STATE_NAMES])
+            problems.add(path, f"missing initial states: {', '.join(missing)} (all of {', '.join(INITIAL_STATE_NAMES)} "
+                         "are needed, SI and rad)", line_of(key), key)
+        values = []
+        for n in INITIAL_STATE_NAMES:
+            v = _finite_number(table.get(n))
+            if v is None and table.get(n) is not None:
+                problems.add(path, f"must be a finite number, got {table[n]!r}", line_of(f"{key}.{n}"), f"{key}.{n}{suffix}")
+            values.append(v)
+        if all(v is not None for v in values):
+            out[tid] = np.array(values, dtype=float)
     problems.raise_if_any()
     return out
 

@@ -56,11 +56,12 @@ from .engine import FlightCase, solve
 from .errors import InputError, Problem, ProblemCollector
 from .stability import fin_cant_spin
 from .tomlfile import TomlDocument, get_number
-from .vehicle import MODELS_DIR, Vehicle, load_vehicle
+from .vehicle import MODELS_DIR, Vehicle, available_vehicles, load_vehicle, resolve_vehicle_path
 
 BUILTIN_PLANS = {"basic-finner": "basic-finner.toml", "space-probe": "space-probe.toml"}
 PLANS_DIR = MODELS_DIR / "plans"
 
+_PLAN_KEYS = ("name", "description", "vehicle", "coefficients", "atmosphere", "earth_field", "trials")
 _TRIAL_KEYS = {
     "id", "model", "mach0", "alpha0_deg", "beta0_deg", "spin_fraction", "p0_rad_s", "q0_rad_s", "r0_rad_s",
     "phi0_deg", "elevation_deg", "azimuth_deg", "free_flight_from_s", "duration_s", "radar_rate_hz",
@@ -130,6 +131,25 @@ def _intervals(doc: TomlDocument, raw: Any, key: str, problems: ProblemCollector
     return tuple((float(a), float(b)) for a, b in raw)
 
 
+def _calibration(doc: TomlDocument, t: Mapping[str, Any], pre: str, problems: ProblemCollector) -> MagnetometerCalibration | None:
+    """A trial's raw-frame calibration, checked as in a campaign's trial.toml (shapes, finite, not singular)."""
+    from .campaign.model import MAX_CONDITION_NUMBER
+    from .campaign.reader import _array
+
+    gain = _array(doc, t, "gain", pre, (3,), np.ones(3), problems)
+    misalignment = _array(doc, t, "misalignment", pre, (3, 3), np.eye(3), problems)
+    offset = _array(doc, t, "offset", pre, (3,), np.zeros(3), problems)
+    if gain is None or misalignment is None or offset is None:
+        return None
+    calibration = MagnetometerCalibration("raw", gain, misalignment, offset)
+    if calibration.is_singular:
+        key = f"{pre}.gain" if not gain.all() or "misalignment" not in t else f"{pre}.misalignment"
+        problems.add(doc.path, f"calibration S D = diag(gain) misalignment is singular (condition number "
+                     f"{calibration.condition_number:.3g} > {MAX_CONDITION_NUMBER:g})", doc.line_of(key), key)
+        return None
+    return calibration
+
+
 def load_plan(path: str | Path) -> Plan:
     """Read and check a plan; every problem is reported with file, line and key."""
     from .atmosphere import parse_atmosphere
@@ -138,8 +158,17 @@ def load_plan(path: str | Path) -> Plan:
     data = doc.data
     problems = ProblemCollector()
     vehicle = None
+    for key in data:
+        if key not in _PLAN_KEYS:
+            problems.add(doc.path, f"unknown key; known: {', '.join(_PLAN_KEYS)}", doc.line_of(key), key)
+    for key in ("name", "description"):
+        if key in data and (not isinstance(data[key], str) or not data[key].strip()):
+            problems.add(doc.path, f"must be a non-empty string, got {data[key]!r}", doc.line_of(key), key)
     if not isinstance(data.get("vehicle"), str):
         problems.add(doc.path, "required key 'vehicle' (a name in models/ or a path) is missing or not a string", doc.line_of("vehicle"), "vehicle")
+    elif resolve_vehicle_path(data["vehicle"], relative_to=doc.path.parent) is None:
+        problems.add(doc.path, f"vehicle description {data['vehicle']!r} not found beside the plan nor in models/ "
+                     f"(known: {', '.join(available_vehicles())})", doc.line_of("vehicle"), "vehicle")
     else:
         try:
             vehicle = load_vehicle(data["vehicle"], relative_to=doc.path.parent)
@@ -158,11 +187,12 @@ def load_plan(path: str | Path) -> Plan:
     ef = data.get("earth_field")
     earth = np.zeros(3)
     if not isinstance(ef, Mapping):
-        problems.add(doc.path, "required table [earth_field] (north, east, down) is missing", None, "earth_field")
+        problems.add(doc.path, "required table [earth_field] (north, east, down) is missing", doc.line_of("earth_field"), "earth_field")
     else:
-        earth = np.array([get_number(doc, ef, k, "earth_field", problems, default=0.0) or 0.0 for k in ("north", "east", "down")])
-        if not np.any(earth):
-            problems.add(doc.path, "the Earth field must not be zero", doc.line_of("earth_field"), "earth_field")
+        from .campaign.reader import _earth_field
+
+        field = _earth_field(doc, ef, "earth_field", problems)
+        earth = earth if field is None else field
     raw_trials = data.get("trials")
     trials: list[TrialPlan] = []
     if not isinstance(raw_trials, list) or not raw_trials:
@@ -185,7 +215,7 @@ def load_plan(path: str | Path) -> Plan:
         model_name = t.get("model")
         model = None
         if vehicle is not None:
-            if model_name not in vehicle.models:
+            if not isinstance(model_name, str) or model_name not in vehicle.models:
                 problems.add(doc.path, f"unknown model {model_name!r}; {vehicle.name} has {', '.join(vehicle.models)}", doc.line_of(f"{pre}.model"), f"{pre}.model")
             else:
                 model = vehicle.models[model_name]
@@ -205,14 +235,10 @@ def load_plan(path: str | Path) -> Plan:
         if frame not in ("body", "raw"):
             problems.add(doc.path, "frame must be 'body' or 'raw'", doc.line_of(f"{pre}.frame"), f"{pre}.frame")
         elif frame == "raw":
-            try:
-                calibration = MagnetometerCalibration(
-                    "raw", np.asarray(t.get("gain", [1.0, 1.0, 1.0]), float),
-                    np.asarray(t.get("misalignment", np.eye(3).tolist()), float), np.asarray(t.get("offset", [0.0] * 3), float))
-                if calibration.is_singular:
-                    problems.add(doc.path, "gain . misalignment is singular", doc.line_of(f"{pre}.gain"), f"{pre}.gain")
-            except (TypeError, ValueError) as exc:
-                problems.add(doc.path, f"calibration must be gain (3), misalignment (3x3), offset (3) numbers: {exc}", doc.line_of(f"{pre}.gain"), f"{pre}.gain")
+            calibration = _calibration(doc, t, pre, problems) or calibration
+        elif any(k in t for k in ("gain", "misalignment", "offset")):
+            key = next(f"{pre}.{k}" for k in ("gain", "misalignment", "offset") if k in t)
+            problems.add(doc.path, 'gain, misalignment and offset apply to frame = "raw" only', doc.line_of(key), key)
         mag_gaps = _intervals(doc, t.get("magnetometer_dropouts_s"), f"{pre}.magnetometer_dropouts_s", problems)
         radar_gaps = _intervals(doc, t.get("radar_dropouts_s"), f"{pre}.radar_dropouts_s", problems)
         if model is None or mach0 is None or duration is None or fr is None or fm is None or atmosphere is None:
@@ -274,10 +300,21 @@ def simulate(plan: Plan, seed: int | None = 0) -> Campaign:
                     earth_field=plan.earth_field, path=None, truth=plan.truth)
 
 
-def simulate_to(plan: Plan | str | Path, out: str | Path, seed: int | None = 0, overwrite: bool = False) -> Campaign:
-    """Simulate a plan (object or file) and write the campaign folder ``out``."""
+def simulate_to(plan: Plan | str | Path, out: str | Path, seed: int | None = 0, overwrite: bool = False,
+                command: str | None = None) -> Campaign:
+    """Simulate a plan (object or file) and write the campaign folder ``out``.
+
+    Beside the campaign files, ``provenance.json`` records the command (default
+    ``sys.argv``), the package versions, the seed (``None`` is seed 0) and the plan file
+    (:mod:`bayesaero.provenance`); the campaign reader ignores it. The same plan, seed and
+    versions give byte-identical ``radar.csv`` and ``magnetometer.csv``.
+    """
+    from .provenance import provenance, write_provenance
+
     if not isinstance(plan, Plan):
         plan = load_plan(plan)
     campaign = simulate(plan, seed)
     write_campaign(campaign, out, overwrite=overwrite)
+    write_provenance(out, provenance(command, seed=0 if seed is None else seed, plan=None if plan.path is None else
+                                     str(Path(plan.path).resolve()), plan_name=plan.name))
     return campaign

@@ -32,11 +32,13 @@ class TomlDocument:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
+        if self.path.is_dir():
+            raise InputError(Problem(str(self.path), "must be a file, got a folder"))
         if not self.path.is_file():
             raise InputError(Problem(str(self.path), "file is missing"))
         try:
             raw = self.path.read_bytes()
-            self.text = raw.decode("utf-8")
+            self.text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not content
         except (OSError, UnicodeDecodeError) as exc:
             raise InputError(Problem(str(self.path), f"cannot be read as UTF-8 text ({exc})")) from None
         if not self.text.strip():
@@ -45,9 +47,9 @@ class TomlDocument:
             self.data: dict[str, Any] = tomllib.loads(self.text)
         except tomllib.TOMLDecodeError as exc:
             m = re.search(r"line (\d+)", str(exc))
-            raise InputError(
-                Problem(str(self.path), f"is not valid TOML: {exc}", int(m.group(1)) if m else None)
-            ) from None
+            # "at end of document" (a file cut short): the last line.
+            line = int(m.group(1)) if m else max(1, len(self.text.splitlines()))
+            raise InputError(Problem(str(self.path), f"is not valid TOML: {exc}", line)) from None
         self._lines = self._index()
 
     def _index(self) -> dict[str, int]:

@@ -17,8 +17,11 @@ A vehicle description is one file in ``models/`` (or any path)::
     [coefficients.CD]             # DATA_FORMAT.md coefficient tables
     CD0 = 1.3
 
-Adding a vehicle means adding such a file, not code. Tables beyond these (priors,
-envelopes) are kept in :attr:`Vehicle.extra` for the analyses that read them.
+Adding a vehicle means adding such a file, not code. Two more tables are checked here
+and kept in :attr:`Vehicle.extra` for the analyses that read them: ``[envelope.<C>]``
+(``lower``/``upper`` bounds of a coefficient, numbers or lists over ``mach``) and
+``[fit] parameters`` (the weights estimated by default). Any other key is refused (a
+typo must not be ignored silently).
 """
 
 from __future__ import annotations
@@ -263,14 +266,96 @@ def load_vehicle(name_or_path: str | os.PathLike, relative_to: Path | None = Non
         aero, probs = AeroDescription.from_toml(data["coefficients"], str(path), doc.line_of)
         problems.extend(probs)
     name = data.get("name", path.stem)
-    if not isinstance(name, str):
-        problems.add(path, "must be a string", doc.line_of("name"), "name")
+    if not isinstance(name, str) or not name.strip():
+        problems.add(path, "must be a non-empty string", doc.line_of("name"), "name")
+    if not isinstance(data.get("description", ""), str):
+        problems.add(path, "must be a string", doc.line_of("description"), "description")
+    _check_other_tables(doc, data, aero, problems)
     problems.raise_if_any()
     extra = {k: v for k, v in data.items() if k not in ("name", "description", "reference", "models", "coefficients")}
     return Vehicle(
         name=name, diameter_m=d, length_m=length, xcg_ref_from_nose_m=xcg_ref, models=models, aero=aero,
         description=str(data.get("description", "")), extra=extra, path=path,
     )
+
+
+#: Top-level keys of a vehicle description.
+_VEHICLE_KEYS = ("name", "description", "reference", "models", "coefficients", "envelope", "fit")
+
+
+def _finite_list(value: Any) -> list[float] | None:
+    if not isinstance(value, list) or not value:
+        return None
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return None
+    try:
+        out = [float(v) for v in value]
+    except OverflowError:
+        return None
+    return out if all(math.isfinite(v) for v in out) else None
+
+
+def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDescription, problems: ProblemCollector) -> None:
+    """Unknown top-level keys, ``[envelope.<C>]`` bounds and ``[fit] parameters``, with their lines.
+
+    An envelope gives ``lower`` and ``upper`` as numbers, or as lists over an increasing
+    ``mach`` list of the same length, with ``lower < upper`` everywhere.
+    """
+    for key in data:
+        if key not in _VEHICLE_KEYS:
+            problems.add(doc.path, f"unknown key; known: {', '.join(_VEHICLE_KEYS)}", doc.line_of(key), key)
+    envelope = data.get("envelope")
+    if envelope is not None and not isinstance(envelope, Mapping):
+        problems.add(doc.path, "must be a table of [envelope.<coefficient>] tables", doc.line_of("envelope"), "envelope")
+    elif envelope is not None:
+        for c, table in envelope.items():
+            key = f"envelope.{c}"
+            if c not in aero.tables:
+                problems.add(doc.path, f"no coefficient table {c} in this vehicle description", doc.line_of(key), key)
+                continue
+            if not isinstance(table, Mapping):
+                problems.add(doc.path, "must be a table with lower and upper", doc.line_of(key), key)
+                continue
+            for k in table:
+                if k not in ("lower", "upper", "mach"):
+                    problems.add(doc.path, "unknown key; known: lower, upper, mach", doc.line_of(f"{key}.{k}"), f"{key}.{k}")
+            mach = _finite_list(table["mach"]) if "mach" in table else None
+            if "mach" in table and (mach is None or any(b <= a for a, b in zip(mach, mach[1:]))):
+                problems.add(doc.path, "must be a list of increasing finite Mach numbers", doc.line_of(f"{key}.mach"), f"{key}.mach")
+                continue
+            bounds = []
+            for k in ("lower", "upper"):
+                v = table.get(k)
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and _finite_list([v]) is not None:
+                    bounds.append(float(v))
+                elif isinstance(v, list) and mach is not None and _finite_list(v) is not None and len(v) == len(mach):
+                    bounds.append(_finite_list(v))
+                else:
+                    rule = "required key is missing" if v is None else (
+                        "must be a finite number, or a list of finite numbers as long as mach")
+                    problems.add(doc.path, rule, doc.line_of(f"{key}.{k}"), f"{key}.{k}")
+            if len(bounds) == 2:
+                lo, hi = (b if isinstance(b, list) else [b] * len(mach or [0]) for b in bounds)
+                if not all(a < b for a, b in zip(lo, hi)):
+                    problems.add(doc.path, "needs lower < upper", doc.line_of(key), key)
+    fit = data.get("fit")
+    if fit is not None and not isinstance(fit, Mapping):
+        problems.add(doc.path, "must be a table", doc.line_of("fit"), "fit")
+    elif fit is not None:
+        for k in fit:
+            if k != "parameters":
+                problems.add(doc.path, "unknown key; known: parameters", doc.line_of(f"fit.{k}"), f"fit.{k}")
+        names = fit.get("parameters")
+        if names is not None:
+            if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+                problems.add(doc.path, "must be a non-empty list of parameter names", doc.line_of("fit.parameters"), "fit.parameters")
+            else:
+                have = aero.parameter_names
+                for n in sorted(set(names) - set(have)):
+                    problems.add(doc.path, f"parameter {n!r} is not a weight of this vehicle (it has {', '.join(have)})",
+                                 doc.line_of("fit.parameters"), "fit.parameters")
+                if len(set(names)) != len(names):
+                    problems.add(doc.path, "a parameter is given twice", doc.line_of("fit.parameters"), "fit.parameters")
 
 
 #: Term keys fitted by default: the Mach polynomial.

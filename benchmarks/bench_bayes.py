@@ -67,6 +67,35 @@ def analyse(camp, out_dir: Path) -> dict:
     }
 
 
+def analyse_space_probe(camp, out_dir: Path) -> dict:
+    """Issue 5 on the space probe: Cmq inside its envelope, unstable near Mach 1, stable at 2.5-3."""
+    import xarray as xr
+
+    from bayesaero.bayes.priors import coefficient_design
+
+    diag = json.loads((out_dir / "diagnostics.json").read_text())
+    est = json.loads((out_dir / "estimates.json").read_text())
+    tree = xr.open_datatree(out_dir / "posterior.nc", engine="h5netcdf")
+    a = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values
+    aero = camp.vehicle.aero
+    cmq = {}
+    for mach in (1.0, 1.2, 1.5, 2.0, 2.5, 3.0):
+        G = coefficient_design(aero, "Cmq", np.array([mach]), 0.0)[0]
+        d = a @ G
+        cmq[f"M{mach}"] = {"mean": float(d.mean()), "eti_90": [float(q) for q in np.quantile(d, [0.05, 0.95])],
+                           "p_positive": float((d > 0).mean()), "truth": float(G @ camp.truth.vector)}
+    params = est["parameters"]
+    shared = [n for n, e in params.items() if not e.get("fixed")]
+    truth = camp.truth.values
+    cover = {n: bool(params[n]["hdi_90"][0] <= truth[n] <= params[n]["hdi_90"][1]) for n in shared}
+    return {"max_rhat": diag["max_rhat"], "min_ess_bulk": diag["min_ess_bulk"], "min_ess_tail": diag["min_ess_tail"],
+            "divergence_fraction": diag["divergence_fraction"], "sampling_wall_s": diag["wall_time_s"],
+            "envelope_pressure": diag.get("envelope_pressure"), "Cmq_over_mach_alpha0": cmq,
+            "coverage_90": sum(cover.values()) / len(cover), "not_covered": [n for n, c in cover.items() if not c],
+            "unstable_near_mach1": cmq["M1.0"]["p_positive"] > 0.95,
+            "stable_mach_2p5_to_3": max(cmq["M2.5"]["p_positive"], cmq["M3.0"]["p_positive"]) < 0.05}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(Path(__file__).with_name("bayes.json")))
@@ -74,6 +103,8 @@ def main() -> None:
     ap.add_argument("--full-dir", default=str(Path(__file__).with_name("_bayes_full")),
                     help="where --full writes posterior.nc, estimates.json, diagnostics.json")
     ap.add_argument("--analyse", default=None, help="only analyse an existing --full output folder")
+    ap.add_argument("--space-probe", dest="space_probe", default=None, metavar="DIR",
+                    help="sample the built-in space-probe campaign into DIR (or analyse DIR if it holds a posterior)")
     ap.add_argument("--single-process", dest="chain_processes", action="store_false",
                     help="both chains in one nutpie process (nutpie then uses one worker thread here)")
     args = ap.parse_args()
@@ -106,6 +137,22 @@ def main() -> None:
             res["load_average_before"] = list(load0)
             res["load_average_after"] = list(os.getloadavg())
         res.update(analyse(camp, out_dir))
+    if args.space_probe:
+        from bayesaero.bayes.sample import sample
+
+        sp_dir = Path(args.space_probe)
+        sp = simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
+        if not (sp_dir / "diagnostics.json").is_file():
+            import tempfile
+
+            from bayesaero.fit import fit_campaign
+
+            with tempfile.TemporaryDirectory() as d:
+                _, fit_doc, _ = fit_campaign(sp, "multiple", d, None)
+            t = time.perf_counter()
+            sample(sp, sp_dir, draws=1000, tune=1000, chains=2, sampler="nutpie", cores=2, init=fit_doc)
+            res["space_probe_wall_s"] = time.perf_counter() - t
+        res["space_probe"] = analyse_space_probe(sp, sp_dir)
     old = json.loads(Path(args.out).read_text()) if Path(args.out).is_file() else {}
     old.update(res)
     Path(args.out).write_text(json.dumps(old, indent=2))

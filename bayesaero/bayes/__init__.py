@@ -4,6 +4,6 @@ sampling to an ArviZ DataTree, and posterior identifiability."""
 from .model import build_model, model_info
 from .op import CampaignLogLik
 from .posterior import identifiability as posterior_identifiability
-from .sample import run_sample, sample
+from .sample import sample
 
-__all__ = ["CampaignLogLik", "build_model", "model_info", "posterior_identifiability", "run_sample", "sample"]
+__all__ = ["CampaignLogLik", "build_model", "model_info", "posterior_identifiability", "sample"]

@@ -206,10 +206,42 @@ def read_init(init: str | Path | Mapping[str, Any] | None) -> dict | None:
         return None if init is None else dict(init)
     import json
 
+    from ..errors import InputError, Problem
+
     p = Path(init)
     if p.is_dir():
         p = p / "estimates.json"
-    return json.loads(p.read_text())
+    where = str(p)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(Problem(where, f"--init: cannot read: {exc.strerror or exc}")) from None
+    except ValueError as exc:  # also UnicodeDecodeError
+        raise InputError(Problem(where, f"--init: not valid JSON (an estimates.json of a fit is expected): {exc}")) from None
+    if not isinstance(doc, dict):
+        raise InputError(Problem(where, "--init: must be a JSON object (an estimates.json of a fit)"))
+    problems = []
+
+    def check(entry: Any, key: str) -> None:
+        v = entry.get("estimate") if isinstance(entry, Mapping) else None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > 1e300 or not math.isfinite(v):
+            problems.append(Problem(where, "--init: needs a finite number 'estimate'", key=f"{key}.estimate"))
+
+    for group in ("parameters", "trials"):
+        if not isinstance(doc.get(group, {}), Mapping):
+            problems.append(Problem(where, "--init: must be an object", key=group))
+    for n, e in (doc.get("parameters") if isinstance(doc.get("parameters"), Mapping) else {}).items():
+        check(e, f"parameters.{n}")
+    for tid, t in (doc.get("trials") if isinstance(doc.get("trials"), Mapping) else {}).items():
+        if not isinstance(t, Mapping):
+            problems.append(Problem(where, "--init: must be an object of initial states", key=f"trials.{tid}"))
+            continue
+        for s in INITIAL_STATE_NAMES:
+            if s in t:
+                check(t[s], f"trials.{tid}.{s}")
+    if problems:
+        raise InputError(problems)
+    return doc
 
 
 def laplace_covariance(trials: Sequence[TrialData], aero, values: np.ndarray, x0: np.ndarray, sigma: np.ndarray,
@@ -486,7 +518,8 @@ def build_model(
             C = pt.dot(pt.as_tensor(e.design), aero_v)
             s = e.softness
             pm.Potential(f"envelope_{e.coefficient}",
-                         (pt.log_sigmoid((C - e.lower) / s) + pt.log_sigmoid((e.upper - C) / s)).sum())
+                         # log sigmoid(u) = -softplus(-u) (pytensor has no log_sigmoid)
+                         -(pt.softplus((e.lower - C) / s) + pt.softplus((C - e.upper) / s)).sum())
 
     _INFO[id(model)] = ModelInfo(
         parameter_names=names, free=free, fixed={n: float(values[j]) for j, n in enumerate(names) if n not in free},

@@ -26,7 +26,6 @@ campaign inform CNa through the likelihood. A curve given at another c.g.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -232,13 +231,103 @@ def prior_file(vehicle: Vehicle) -> Path | None:
     return p if p.is_file() else None
 
 
+#: Keys of a ``[curves.<coefficient>]`` table and the plausibility limits (low, high, unit
+#: hint) of its numbers. Coefficients (per rad) and their widths beyond 1e5 are unit slips.
+CURVE_KEYS = ("source", "mach", "value", "width", "alpha_t_deg", "xcg_from_nose_m", "correlation_mach",
+              "min_relative_width", "uncorrelated_fraction")
+_CURVE_LIMITS = {
+    "mach": (0.0, 30.0, " (a Mach number)"), "value": (-1e5, 1e5, " (a coefficient per rad)"),
+    "width": (0.0, 1e5, " (a 1-sigma width, > 0)"), "alpha_t_deg": (0.0, 89.0, " deg"),
+    "xcg_from_nose_m": (0.0, 10.0, " m (a c.g. in millimetres?)"), "correlation_mach": (1e-3, 100.0, " (a Mach interval)"),
+    "min_relative_width": (0.0, 100.0, ""), "uncorrelated_fraction": (1e-6, 1.0, " (a fraction, > 0)"),
+}
+
+
+def _curve_numbers(doc, table: Mapping[str, Any], key: str, prefix: str, problems, *, length: int | None,
+                   scalar: bool, positive: bool = False) -> list[float] | None:
+    """A list of finite numbers within the limits of ``key`` (or one number when ``scalar``)."""
+    from ..tomlfile import get_number
+
+    full = f"{prefix}.{key}"
+    low, high, hint = _CURVE_LIMITS[key]
+    raw = table[key]
+    if scalar and not isinstance(raw, list):
+        v = get_number(doc, table, key, prefix, problems, positive=positive, low=low, high=high, unit_hint=hint)
+        return None if v is None else [v] * (length or 1)
+    ok = isinstance(raw, list) and len(raw) > 0 and (length is None or len(raw) == length)
+    out: list[float] = []
+    for v in raw if ok else ():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > 1e300 or not math.isfinite(v):
+            ok = False  # (abs first: math.isfinite overflows on an integer beyond the float range)
+        elif not low <= v <= high or (positive and v <= 0):
+            problems.add(doc.path, f"value {v:g} is implausible: expected {'above' if positive else 'at least'} {low:g} and at "
+                         f"most {high:g}{hint}", doc.line_of(full), full)
+            return None
+        else:
+            out.append(float(v))
+    if not ok:
+        what = f"a list of {length} finite numbers (as many as mach)" if length else "a non-empty list of finite numbers"
+        problems.add(doc.path, f"must be {what}{' or one number' if scalar else ''}, got {raw!r}"[:200], doc.line_of(full), full)
+        return None
+    return out
+
+
 def load_prior_tables(path: str | Path | None) -> dict[str, Any]:
-    """The ``[curves.<coefficient>]`` tables of a prior file (empty without a file)."""
+    """The ``[curves.<coefficient>]`` tables of a prior file (empty without a file), checked.
+
+    Each table needs ``mach`` and ``value`` (lists of the same length) and ``width`` (a
+    positive number or a list as long); the optional keys are those of :func:`curve_prior`.
+
+    Raises
+    ------
+    InputError
+        Listing every problem with file, line, key and rule.
+    """
+    from ..errors import ProblemCollector
+    from ..tomlfile import TomlDocument, get_number
+
     if path is None:
         return {}
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    return dict(data.get("curves", {}))
+    doc = TomlDocument(path)
+    problems = ProblemCollector()
+    for key in doc.data:
+        if key != "curves":
+            problems.add(doc.path, "unknown key; a prior file holds [curves.<coefficient>] tables", doc.line_of(key), key)
+    curves = doc.data.get("curves", {})
+    if not isinstance(curves, Mapping):
+        problems.add(doc.path, "must be a table of [curves.<coefficient>] tables", doc.line_of("curves"), "curves")
+        curves = {}
+    for c, table in curves.items():
+        pre = f"curves.{c}"
+        if c not in COEFFICIENTS:
+            problems.add(doc.path, f"unknown coefficient; known: {', '.join(COEFFICIENTS)}", doc.line_of(pre), pre)
+            continue
+        if not isinstance(table, Mapping):
+            problems.add(doc.path, "must be a table with mach, value and width", doc.line_of(pre), pre)
+            continue
+        for key in table:
+            if key not in CURVE_KEYS:
+                problems.add(doc.path, f"unknown key; known: {', '.join(CURVE_KEYS)}", doc.line_of(f"{pre}.{key}"), f"{pre}.{key}")
+        for key in ("mach", "value", "width"):
+            if key not in table:
+                problems.add(doc.path, "required key is missing", doc.line_of(pre), f"{pre}.{key}")
+        if "source" in table and not isinstance(table["source"], str):
+            problems.add(doc.path, "must be a string", doc.line_of(f"{pre}.source"), f"{pre}.source")
+        if "xcg_from_nose_m" in table and c != "Cma":
+            problems.add(doc.path, "applies to Cma curves only (the static moment is moved to the reference c.g.)",
+                         doc.line_of(f"{pre}.xcg_from_nose_m"), f"{pre}.xcg_from_nose_m")
+        mach = _curve_numbers(doc, table, "mach", pre, problems, length=None, scalar=False) if "mach" in table else None
+        if mach is not None:
+            if "value" in table:
+                _curve_numbers(doc, table, "value", pre, problems, length=len(mach), scalar=False)
+            if "width" in table:
+                _curve_numbers(doc, table, "width", pre, problems, length=len(mach), scalar=True, positive=True)
+        for key in ("alpha_t_deg", "xcg_from_nose_m", "correlation_mach", "min_relative_width", "uncorrelated_fraction"):
+            if key in table:
+                low, high, hint = _CURVE_LIMITS[key]
+                get_number(doc, table, key, pre, problems, positive=key == "xcg_from_nose_m", low=low, high=high, unit_hint=hint)
+    problems.raise_if_any()
+    return dict(curves)
 
 
 def aero_prior(campaign, *, priors: str | Path | Mapping[str, Any] | None = "auto",

@@ -252,7 +252,8 @@ def estimates(model, tree: xr.DataTree, *, diagnostics: Mapping[str, Any] | None
            "correlation": {"names": list(info.free), "matrix": np.round(corr, 6).tolist()},
            "noise": noise, "start": info.start_source, "likelihood": info.likelihood}
     if diagnostics is not None:
-        out["converged"] = bool(diagnostics["max_rhat"] <= 1.01 and diagnostics["divergences"] == 0)
+        out["converged"] = bool(diagnostics.get("converged", diagnostics["max_rhat"] <= RHAT_MAX))
+        out["problems"] = list(diagnostics.get("problems", []))
     return out
 
 
@@ -310,66 +311,173 @@ def _as_tree(res) -> xr.DataTree:
 
 _FORKED: dict[str, Any] = {}
 
+#: Settings a chain checkpoint must share with the run that reuses it.
+CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "fingerprint")
+
+
+def chain_path(chain_dir: str | Path, chain: int) -> Path:
+    """File of one finished chain: ``chain_dir/chain_<k>.nc``."""
+    return Path(chain_dir) / f"chain_{chain}.nc"
+
+
+def _run_chain(model, kwargs: Mapping[str, Any], seed: int, chain: int, chain_dir: Path | None,
+               tags: Mapping[str, Any]) -> dict[str, xr.Dataset]:
+    """Sample one chain (seed ``seed + 7919 * chain``); write its checkpoint when asked."""
+    import pymc as pm
+
+    kw = dict(kwargs)
+    if kw.get("nuts_sampler") == "pymc":
+        kw.update(cores=1, init="adapt_diag")
+    with model:
+        tree = _as_tree(pm.sample(chains=1, random_seed=seed + 7919 * chain, **kw))
+    groups = {name: tree[name].to_dataset().load() for name in tree.children}
+    got = groups["posterior"].sizes.get("draw", 0)
+    if got != kwargs["draws"]:  # the sampler stopped early (interrupted): never keep it as a finished chain
+        raise KeyboardInterrupt(f"chain {chain} stopped after {got} of {kwargs['draws']} draws")
+    if chain_dir is not None:
+        out = xr.DataTree.from_dict(groups)
+        out.attrs.update({k: str(v) for k, v in tags.items()}, chain=str(chain))
+        write_datatree(chain_path(chain_dir, chain), out)
+    return groups
+
 
 def _one_chain(chain: int) -> dict[str, xr.Dataset]:
     """Child process: one chain of the model set up before the fork."""
-    import pymc as pm
-
-    model, kwargs, seed = _FORKED["model"], _FORKED["kwargs"], _FORKED["seed"]
-    with model:
-        tree = _as_tree(pm.sample(chains=1, random_seed=seed + 7919 * chain, **kwargs))
-    return {name: tree[name].to_dataset().load() for name in tree.children}
+    f = _FORKED
+    return _run_chain(f["model"], f["kwargs"], f["seed"], chain, f["chain_dir"], f["tags"])
 
 
-def _sample_chain_processes(model, kwargs: Mapping[str, Any], chains: int, seed: int, cores: int) -> xr.DataTree:
-    """One forked process per chain (at most ``cores`` at a time), merged along ``chain``.
-
-    nutpie 0.16 runs the chains of this model on one worker thread here (measured: the
-    second worker accumulates ~1 s of CPU over a whole run), so on two cores the chains
-    are sampled in separate processes. The model (and its compiled engine) is inherited by
-    ``fork``; each child compiles its own logp.
-    """
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    _FORKED.update(model=model, kwargs=dict(kwargs), seed=int(seed))
+def read_chain(chain_dir: str | Path, chain: int, tags: Mapping[str, Any]) -> dict[str, xr.Dataset] | None:
+    """A finished chain's groups, or None when absent or sampled with other settings."""
+    p = chain_path(chain_dir, chain)
+    if not p.is_file():
+        return None
     try:
-        with ProcessPoolExecutor(max_workers=min(cores, chains), mp_context=mp.get_context("fork")) as ex:
-            parts = list(ex.map(_one_chain, range(chains)))
-    finally:
-        _FORKED.clear()
+        tree = xr.open_datatree(p, engine="h5netcdf")
+    except (OSError, ValueError):  # unreadable: sample it again
+        return None
+    with tree:
+        if any(tree.attrs.get(k) != str(tags[k]) for k in CHAIN_KEYS):
+            return None
+        return {name: tree[name].to_dataset().load() for name in tree.children}
+
+
+def _sample_chains(model, kwargs: Mapping[str, Any], chains: int, seed: int, cores: int, *,
+                   processes: bool, chain_dir: Path | None, tags: Mapping[str, Any]) -> tuple[xr.DataTree, list[int]]:
+    """Every chain (reusing finished checkpoints), merged along ``chain``; also the resumed chains.
+
+    With ``processes`` the missing chains run in forked processes, at most ``cores`` at a
+    time: nutpie 0.16 runs the chains of this model on one worker thread here (measured:
+    the second worker accumulates ~1 s of CPU over a whole run), so on two cores the
+    chains are sampled in separate processes. The model (and its compiled engine) is
+    inherited by ``fork``; each child compiles its own logp. Each finished chain is
+    written to ``chain_dir`` at once, so an interrupted run keeps it and a re-run with
+    the same settings only samples the others.
+    """
+    parts: dict[int, dict[str, xr.Dataset]] = {}
+    if chain_dir is not None:
+        Path(chain_dir).mkdir(parents=True, exist_ok=True)
+        for c in range(chains):
+            got = read_chain(chain_dir, c, tags)
+            if got is not None:
+                parts[c] = got
+    resumed = sorted(parts)
+    todo = [c for c in range(chains) if c not in parts]
+    if todo and processes and min(cores, len(todo)) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        _FORKED.update(model=model, kwargs=dict(kwargs), seed=int(seed), chain_dir=chain_dir, tags=dict(tags))
+        try:
+            with ProcessPoolExecutor(max_workers=min(cores, len(todo)), mp_context=mp.get_context("fork")) as ex:
+                parts.update(zip(todo, ex.map(_one_chain, todo)))
+        finally:
+            _FORKED.clear()
+    else:
+        for c in todo:
+            parts[c] = _run_chain(model, kwargs, seed, c, chain_dir, tags)
+    ordered = [parts[c] for c in range(chains)]
     groups = {}
-    for name in parts[0]:
-        ds = [p[name] for p in parts if name in p]
-        if "chain" in ds[0].dims and len(ds) == len(parts):
+    for name in ordered[0]:
+        ds = [p[name] for p in ordered if name in p]
+        if "chain" in ds[0].dims and len(ds) == len(ordered):
             groups[name] = xr.concat([d.assign_coords(chain=[c]) for c, d in enumerate(ds)], dim="chain")
         else:
             groups[name] = ds[0]
-    return xr.DataTree.from_dict(groups)
+    return xr.DataTree.from_dict(groups), resumed
+
+
+#: Convergence criteria of a posterior (Vehtari et al. 2021, "Rank-normalization ...").
+RHAT_MAX = 1.01
+ESS_PER_CHAIN_MIN = 100
+DIVERGENCE_FRACTION_MAX = 0.005
+
+
+def convergence(diag: Mapping[str, Any], chains: int) -> tuple[bool, list[str], list[str]]:
+    """Whether a posterior can be used, why not, and what to look at.
+
+    ``problems`` (not converged): R-hat above :data:`RHAT_MAX`, bulk or tail ESS below
+    :data:`ESS_PER_CHAIN_MIN` per chain, divergences above :data:`DIVERGENCE_FRACTION_MAX`
+    of the draws. ``warnings``: any divergence below that, trees at the maximum depth.
+    R-hat needs two chains: a single chain is reported, never called converged.
+    """
+    problems, warnings_ = [], []
+    ess_min = ESS_PER_CHAIN_MIN * chains
+    if chains < 2:
+        problems.append("one chain: R-hat cannot be assessed (sample at least 2 chains)")
+    bad = sorted((v, k) for k, v in diag["rhat"].items() if np.isfinite(v) and v > RHAT_MAX)
+    if bad:
+        problems.append(f"R-hat above {RHAT_MAX} for {len(bad)} quantit{'y' if len(bad) == 1 else 'ies'} "
+                        f"(worst {bad[-1][1]} = {bad[-1][0]:.3f})")
+    for kind in ("bulk", "tail"):
+        low = sorted((v, k) for k, v in diag[f"ess_{kind}"].items() if np.isfinite(v) and v < ess_min)
+        if low:
+            problems.append(f"ESS {kind} below {ess_min} ({ESS_PER_CHAIN_MIN} per chain) for {len(low)} "
+                            f"quantit{'y' if len(low) == 1 else 'ies'} (lowest {low[0][1]} = {low[0][0]:.0f})")
+    if diag["divergence_fraction"] > DIVERGENCE_FRACTION_MAX:
+        problems.append(f"{diag['divergences']} divergent transitions ({diag['divergence_fraction']:.2%} of the "
+                        f"draws, limit {DIVERGENCE_FRACTION_MAX:.1%}): the sampler could not explore the posterior")
+    elif diag["divergences"]:
+        warnings_.append(f"{diag['divergences']} divergent transitions ({diag['divergence_fraction']:.2%})")
+    depth = diag.get("tree_depth") or {}
+    if depth.get("max", 0) >= 10:
+        warnings_.append(f"trees reached depth {depth['max']} (the sampler's limit): check the mass matrix")
+    return not problems, problems, warnings_
 
 
 def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tune: int = 1000, chains: int = 2,
            seed: int = 0, sampler: str = "nutpie", init: str | Path | Mapping[str, Any] | None = None,
            cores: int | None = None, progressbar: bool = False, prior_draws: int = 500,
-           chain_processes: bool | None = None, **model_kwargs: Any) -> xr.DataTree:
+           chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
+           provenance: Mapping[str, Any] | None = None, **model_kwargs: Any) -> xr.DataTree:
     """Sample the posterior of a campaign.
 
     Parameters
     ----------
     campaign : Campaign
     out_dir : path, optional
-        Folder for ``posterior.nc``, ``estimates.json``, ``diagnostics.json``.
+        Folder for ``posterior.nc``, ``estimates.json``, ``diagnostics.json`` and
+        ``posterior_identifiability.json``.
     draws, tune, chains : int
         NUTS draws and tuning steps per chain.
     seed : int
+        Chain k is seeded ``seed + 7919 * k``; the same seed gives the same draws.
     sampler : {"nutpie", "pymc"}
     init : path or dict, optional
         Least-squares ``estimates.json``: start point and scale (see :func:`build_model`).
     cores : int, optional
         Chains run at the same time (default ``min(chains, cpu_count)``).
     chain_processes : bool, optional
-        One forked process per chain (default: for nutpie with several chains and cores,
-        see :func:`_sample_chain_processes`); seeds ``seed + 7919 * chain``.
+        One forked process per chain (default: with several chains and cores, see
+        :func:`_sample_chains`).
+    chain_dir : path, optional
+        Checkpoints of finished chains (default ``out_dir/chains`` when ``out_dir`` is
+        given): reused by a re-run with the same settings.
+    predictive : int
+        Number of posterior predictive draws (0: none), group ``posterior_predictive``
+        and the check in ``diagnostics.json`` (:mod:`.predictive`).
+    provenance : mapping, optional
+        Recorded in every file (command, versions, seed).
     **model_kwargs
         Passed to :func:`build_model` (``free``, ``fixed``, ``likelihood``, ``hierarchical`` ...).
 
@@ -377,25 +485,22 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
     -------
     xarray.DataTree
     """
-    import pymc as pm
-
     if sampler not in ("nutpie", "pymc"):
         raise ValueError(f"sampler must be 'nutpie' or 'pymc', got {sampler!r}")
     model = build_model(campaign, init=init, **model_kwargs)
+    info = model_info(model)
     n_cores = cores or min(chains, os.cpu_count() or 1)
     if chain_processes is None:
-        chain_processes = sampler == "nutpie" and chains > 1 and n_cores > 1
+        chain_processes = chains > 1 and n_cores > 1
+    if chain_dir is None and out_dir is not None:
+        chain_dir = Path(out_dir) / "chains"
+    tags = {"draws": draws, "tune": tune, "seed": seed, "sampler": sampler,
+            "fingerprint": fingerprint(campaign, info, model_kwargs)}
     t_start = time.perf_counter()
     kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=progressbar,
                   compute_convergence_checks=False)
-    if chain_processes:
-        tree = _sample_chain_processes(model, kwargs, chains, seed, n_cores)
-    else:
-        with model:
-            kwargs.update(chains=chains, random_seed=seed)
-            if sampler == "pymc":
-                kwargs.update(cores=n_cores, init="adapt_diag")
-            tree = _as_tree(pm.sample(**kwargs))
+    tree, resumed = _sample_chains(model, kwargs, chains, seed, n_cores, processes=chain_processes,
+                                   chain_dir=None if chain_dir is None else Path(chain_dir), tags=tags)
     wall = time.perf_counter() - t_start
     post = tree["posterior"].to_dataset()
     groups = {name: tree[name].to_dataset() for name in tree.children}
@@ -403,35 +508,58 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
     groups["observed_data"] = _observed(model)
     groups["prior"] = _prior_group(model, prior_draws, seed)
     groups["log_prior"] = log_prior_terms(model, post)
-    info = model_info(model)
     groups["constant_data"] = xr.Dataset({
         "center_aero": (("free_parameter",), info.center_aero), "scale_aero": (("free_parameter",), info.scale_aero),
         "center_x0": (("trial", "state"), info.center_x0), "scale_x0": (("trial", "state"), info.scale_x0),
         "step_s": (("trial",), np.array([t.step_s for t in info.trials])),
     }, coords={"free_parameter": list(info.free), "trial": list(info.trial_ids), "state": list(INITIAL_STATE_NAMES)})
+    check = None
+    if predictive:
+        from .predictive import posterior_predictive, predictive_check
+
+        groups["posterior_predictive"] = posterior_predictive(model, post, campaign.vehicle.aero, draws=predictive,
+                                                              seed=seed)
+        check = predictive_check(groups["posterior_predictive"], groups["observed_data"])
     tree = xr.DataTree.from_dict(groups)
+    prov = dict(provenance or {})
     tree.attrs.update(campaign=str(campaign.name), sampler=sampler, start=info.start_source, likelihood=info.likelihood,
-                      wall_time_s=wall)
+                      wall_time_s=wall, seed=seed, provenance=json.dumps(prov, default=str))
     hier_vars = tuple(f"{k}_{n}" for n in info.hierarchy for k in ("tau", "dev"))
     diag = diagnostics(tree, wall, list(info.free), var_names=("aero", "x0", "sigma_radar", "sigma_magnetometer")
                        + hier_vars)
     diag["envelope_pressure"] = envelope_pressures(model, post)
+    diag["converged"], diag["problems"], diag["warnings"] = convergence(diag, chains)
+    diag["resumed_chains"] = resumed
+    diag["settings"] = {k: (v if k != "fingerprint" else str(v)) for k, v in tags.items()} | {"chains": chains}
+    if check is not None:
+        diag["predictive_coverage_90"] = check["coverage"]
+    diag["provenance"] = prov
     est = estimates(model, tree, diagnostics=diag)
+    est["provenance"] = prov
+    from .posterior import identifiability
+
+    ident = identifiability(tree, list(info.free))
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_datatree(out / "posterior.nc", tree)
         write_json(out / "estimates.json", est)
         write_json(out / "diagnostics.json", diag)
+        write_json(out / "posterior_identifiability.json", ident | {"provenance": prov})
     tree.attrs["_estimates"] = json.dumps(est, default=float)
     return tree
 
 
-def run_sample(campaign_path: str | Path, out_dir: str | Path, *, draws: int = 1000, tune: int = 1000, chains: int = 2,
-               seed: int = 0, sampler: str = "nutpie", init: str | Path | None = None, **kwargs: Any) -> dict[str, Any]:
-    """CLI entry: load a campaign folder, sample, write the files; returns the diagnostics."""
-    from ..campaign import load_campaign
+def fingerprint(campaign, info, model_kwargs: Mapping[str, Any]) -> str:
+    """Short hash of what a chain depends on besides the sampler settings (data and model)."""
+    import hashlib
 
-    campaign = load_campaign(campaign_path)
-    sample(campaign, out_dir, draws=draws, tune=tune, chains=chains, seed=seed, sampler=sampler, init=init, **kwargs)
-    return json.loads((Path(out_dir) / "diagnostics.json").read_text())
+    h = hashlib.sha256()
+    h.update(repr((campaign.name, info.parameter_names, info.free, info.trial_ids, info.likelihood,
+                   sorted((k, repr(v)) for k, v in model_kwargs.items()))).encode())
+    for td in info.trials:
+        h.update(np.ascontiguousarray(td.radar).tobytes())
+        h.update(np.ascontiguousarray(td.magnetometer).tobytes())
+    h.update(np.ascontiguousarray(info.center_aero).tobytes())
+    h.update(np.ascontiguousarray(info.center_x0).tobytes())
+    return h.hexdigest()[:16]

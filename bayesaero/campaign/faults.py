@@ -2,9 +2,10 @@
 
 ``diagnose(campaign)`` runs every detector on every trial and returns a list of
 :class:`Finding` (trial, kind, severity, message, file, samples, suggestion). No model is
-fitted: the detectors only look at the measured series.
+fitted: the detectors only look at the measured series (except :func:`fitted_clock_offsets`,
+which reads a finished fit).
 
-Two layers:
+Layers:
 
 * **array layer** -- small pure, vectorised functions on numpy arrays (``runs``,
   ``nan_runs``, ``time_gaps``, ``find_spikes``, ``find_clipping``, ``start_offset_s``,
@@ -12,7 +13,13 @@ Two layers:
 * **campaign layer** -- :func:`diagnose_trial` and :func:`diagnose` wrap them into findings
   that name the file, the samples (0-based index ranges into the file's series; CSV line =
   index + 2) and their times; :func:`clean_trial` blanks flagged samples so that a fit
-  ignores them (blank samples are "missing" to every fit, DATA_FORMAT.md).
+  ignores them (blank samples are "missing" to every fit, DATA_FORMAT.md);
+  :func:`prepare_campaign` does all of it before a fit (``bayesaero fit``): refuses a trial
+  that cannot be fitted, blanks spike and clipped samples and returns a :class:`DataReport`
+  (JSON-ready: per trial what was found and what was done);
+* **after a fit** -- :func:`fitted_clock_offsets` estimates each trial's radar clock
+  offset relative to its magnetometer jointly with the fitted parameters (a data-only
+  check cannot; docs/FAULTS.md), and :func:`shift_radar_clock` corrects the stamps.
 
 Severities: ``"error"`` (the trial cannot be fitted), ``"warning"`` (a fault that can bias
 a fit unless handled), ``"info"`` (a note: short dropouts, samples before free flight
@@ -21,25 +28,27 @@ that are not used).
 Example::
 
     from bayesaero.campaign import load_campaign
-    from bayesaero.campaign.faults import diagnose
+    from bayesaero.campaign.faults import diagnose, prepare_campaign
     for f in diagnose(load_campaign("my-campaign")):
         print(f)
+    cleaned, report = prepare_campaign(load_campaign("my-campaign"))   # what bayesaero fit does
+    print(report.summary())
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import lru_cache, wraps
 from pathlib import Path
-from typing import Any, Iterable, Literal, Sequence
+from typing import Any, Iterable, Literal, Mapping, Sequence
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d, median_filter
 from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_coeffs, savgol_filter
 
-from .model import MAGNETOMETER_CHANNELS, MagnetometerSeries, RadarSeries, Trial
+from .model import MAGNETOMETER_CHANNELS, Campaign, MagnetometerSeries, RadarSeries, Trial
 
 Severity = Literal["info", "warning", "error"]
 SEVERITIES: tuple[str, ...] = ("info", "warning", "error")
@@ -84,6 +93,11 @@ class Thresholds:
     min_radar_samples, min_magnetometer_samples : int
         Fewest valid samples after free flight (radar velocities; magnetometer rows with
         all three channels) for a fit: below this the trial is an error.
+    fit_clock_offset_warn_s, fit_clock_offset_z : float
+        A radar clock offset estimated from a fit (:func:`fitted_clock_offsets`) is
+        flagged when it exceeds this many seconds (1 ms: the radar velocity moves by
+        ``|dV/dt| x 1 ms``, about 0.3 m/s = one radar sigma on the built-in cases) and
+        this many of its standard deviations.
     """
 
     gap_min_samples: int = 5
@@ -100,6 +114,8 @@ class Thresholds:
     clock_offset_warn_s: float = 2e-3
     min_radar_samples: int = 10
     min_magnetometer_samples: int = 100
+    fit_clock_offset_warn_s: float = 1e-3
+    fit_clock_offset_z: float = 5.0
 
 
 DEFAULT_THRESHOLDS = Thresholds()
@@ -161,6 +177,13 @@ class Finding:
         if not self.samples:
             return np.zeros(0, dtype=int)
         return np.concatenate([np.arange(a, b) for a, b in self.samples])
+
+    def as_dict(self) -> dict:
+        """JSON-ready form: every field, plus the CSV ``lines`` of the samples."""
+        return {"trial": self.trial, "kind": self.kind, "severity": self.severity, "message": self.message,
+                "file": self.file, "channel": self.channel, "value": self.value,
+                "samples": [list(r) for r in self.samples], "lines": [list(r) for r in self.lines],
+                "times": [list(r) for r in self.times], "suggestion": self.suggestion}
 
     def __str__(self) -> str:
         s = f"{self.file}: {self.severity}: [{self.kind}] {self.message}"
@@ -397,11 +420,15 @@ def robust_local_fit(
 def find_clipping(x: Any, min_run: int = 3) -> list[tuple[int, int, float, str]]:
     """Runs of samples stuck exactly at the series' maximum or minimum (a flat top).
 
+    A side is clipped when at least one run at its level is ``min_run`` samples long;
+    then *every* sample at that level is returned, shorter runs too (a reading exactly
+    equal to the rail of a clipped channel is clipped: at 2 kHz a flat top of a spinning
+    channel can last one or two samples).
+
     Returns
     -------
     list of (start, stop, level, side)
-        Half-open index ranges at least ``min_run`` long, the clip level and ``"max"`` or
-        ``"min"``.
+        Half-open index ranges, the clip level and ``"max"`` or ``"min"``.
     """
     x = np.asarray(x, dtype=float).ravel()
     finite = np.isfinite(x)
@@ -415,7 +442,9 @@ def find_clipping(x: Any, min_run: int = 3) -> list[tuple[int, int, float, str]]
         sides = [(hi, "max"), (lo, "min")]
     for level, side in sides:
         r = runs(x == level)
-        for a, b in r[(r[:, 1] - r[:, 0]) >= min_run]:
+        if not ((r[:, 1] - r[:, 0]) >= min_run).any():
+            continue
+        for a, b in r:
             out.append((int(a), int(b), level, side))
     out.sort()
     return out
@@ -612,12 +641,13 @@ def _spike_findings(trial: Trial, name: str, t: np.ndarray, x: np.ndarray, chann
     samples, times = _ranges(r, t)
     longest = int((r[:, 1] - r[:, 0]).max())
     n = int(flags.sum())
-    what = "short spikes" if longest <= th.spike_max_run else "outliers (runs up to %d samples)" % longest
+    what = ("short spike" + ("s" if n != 1 else "") if longest <= th.spike_max_run
+            else "outliers (runs up to %d samples)" % longest)
     return [Finding(
         trial.id, "spike", "warning",
         f"{channel}: {n} {what} at {_where(samples, times)}",
         _file(trial, name), samples,
-        "fit with the robust likelihood (--likelihood student_t) or blank these samples (faults.clean_trial)",
+        "bayesaero fit blanks these samples (unless --no-clean); bayesaero sample: use --likelihood student_t",
         times, channel, float(n))]
 
 
@@ -641,7 +671,7 @@ def _clip_findings(trial: Trial, t: np.ndarray, x: np.ndarray, channel: str, th:
             f"{channel}: {n} samples stuck at the channel's {side}imum {level:.6g} (clipped at the rail) at "
             f"{_where(samples, times)}",
             _file(trial, "magnetometer.csv"), samples,
-            "clipped samples are not the field; blank them (faults.clean_trial) before fitting",
+            "clipped samples are not the field; bayesaero fit blanks them (unless --no-clean)",
             times, channel, level))
     return out, mask
 
@@ -715,12 +745,12 @@ def _diagnose_trial(trial: Trial, th: Thresholds) -> list[Finding]:
         limit = max(th.clock_offset_warn_s, 1.5 * max(periods, default=0.0))
         if abs(off) > limit:
             out.append(Finding(trial.id, "clock_offset", "warning",
-                               f"the magnetometer starts {off * 1e3:+.2f} ms after the radar "
+                               f"the magnetometer starts {abs(off) * 1e3:.2f} ms {'after' if off > 0 else 'before'} the radar "
                                f"(first samples after free flight at t = {mt[mt >= t0][0]:.6f} s and "
                                f"{rt[rt >= t0][0]:.6f} s); if both cover free flight from its start their clocks "
                                f"are offset by about that much", mfile, (),
-                               "check the recorders' trigger; a fit can estimate the offset "
-                               "(faults.estimate_clock_offset)", (), None, off))
+                               "check the recorders' trigger; the multiple fit estimates the offset "
+                               "(faults.fitted_clock_offsets)", (), None, off))
     order = {"error": 0, "warning": 1, "info": 2}
     out.sort(key=lambda f: order[f.severity])
     return out
@@ -764,8 +794,474 @@ def clean_trial(trial: Trial, findings: Iterable[Finding], kinds: Sequence[str] 
                                magnetometer=MagnetometerSeries(trial.magnetometer.time_s, m))
 
 
+# ---------------------------------------------------------------------------------------
+# Before a fit: act on the diagnosis
+# ---------------------------------------------------------------------------------------
+
+#: What the fits do about each kind of finding (the ``action`` in a :class:`DataReport`).
+ACTIONS: dict[str, str] = {
+    "gap": "not fitted (missing samples)",
+    "time_gap": "not fitted (absent samples)",
+    "spike": "blanked: not fitted",
+    "clipped": "blanked: not fitted",
+    "before_free_flight": "not used (before free flight)",
+    "clock_offset": "flagged; the multiple fit estimates the offset",
+    "too_few_samples": "refused",
+}
+#: Action of a spike or clipped finding when cleaning is off.
+KEPT = "kept (cleaning off): fitted as measured"
+
+
+def _name(file: str) -> str:
+    return Path(file).name
+
+
+@dataclass(frozen=True)
+class DataReport:
+    """What :func:`prepare_campaign` found in the data and did about it; JSON via :meth:`as_dict`.
+
+    Attributes
+    ----------
+    findings : tuple of Finding
+        Every finding of :func:`diagnose` (none is an error: those are refused).
+    cleaned : bool
+        Whether spike and clipped samples were blanked.
+    trials : dict trial id -> dict
+        Per trial (JSON-ready): ``findings`` (each with its ``action``), ``blanked``
+        (file, kind, channel, count, samples, CSV lines, times of every blanked range),
+        ``n_blanked`` (radar samples, magnetometer cells), ``gaps``,
+        ``not_used_before_free_flight`` (radar, magnetometer samples), ``fitted_samples``
+        (radar samples, magnetometer cells after free flight that the fit uses) and
+        ``clock_offset`` (``trigger_check``: the data-only start check; ``fit``: the
+        model-based estimate, once :meth:`with_clock_offsets` has added it).
+    thresholds : Thresholds
+    clock_offsets : dict trial id -> dict
+        From :func:`fitted_clock_offsets` (empty before a fit).
+    clock_correction_s : dict trial id -> float
+        Radar clock offsets removed from the time stamps before a refit (empty unless a
+        correction was asked for, :func:`shift_radar_clock`).
+    clock_offsets_before_correction : dict trial id -> dict
+        The estimates that led to the correction.
+    """
+
+    findings: tuple[Finding, ...]
+    cleaned: bool
+    trials: Mapping[str, Mapping[str, Any]]
+    thresholds: Thresholds = DEFAULT_THRESHOLDS
+    clock_offsets: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    clock_correction_s: Mapping[str, float] = field(default_factory=dict)
+    clock_offsets_before_correction: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    @property
+    def n_blanked(self) -> int:
+        """Radar samples plus magnetometer cells blanked."""
+        return sum(t["n_blanked"]["radar"] + t["n_blanked"]["magnetometer"] for t in self.trials.values())
+
+    @property
+    def trigger_flagged(self) -> tuple[str, ...]:
+        """Trials whose radar and magnetometer start times disagree (data-only clock check)."""
+        return tuple(t for t, e in self.trials.items() if e["clock_offset"]["trigger_check"]["flagged"])
+
+    @property
+    def clock_flagged(self) -> tuple[str, ...]:
+        """Trials whose fitted radar clock offset is flagged."""
+        return tuple(t for t, e in self.clock_offsets.items() if e.get("flagged"))
+
+    def with_clock_offsets(self, offsets: Mapping[str, Mapping[str, Any]]) -> "DataReport":
+        """The report with the fit-based clock offsets (:func:`fitted_clock_offsets`) added."""
+        return replace(self, clock_offsets=dict(offsets))
+
+    def with_clock_correction(self, correction_s: Mapping[str, float],
+                              offsets_after: Mapping[str, Mapping[str, Any]]) -> "DataReport":
+        """The report after the radar stamps were shifted by ``-correction_s`` and the campaign refitted."""
+        return replace(self, clock_correction_s=dict(correction_s), clock_offsets_before_correction=dict(self.clock_offsets),
+                       clock_offsets=dict(offsets_after))
+
+    def as_dict(self) -> dict:
+        """JSON-ready: ``{"cleaned", "summary", "n_blanked", "thresholds", "trials", ...}``."""
+        trials = {}
+        for tid, e in self.trials.items():
+            entry = {k: v for k, v in e.items() if k != "clock_offset"}
+            clock = dict(e["clock_offset"])
+            if tid in self.clock_offsets:
+                clock["fit"] = dict(self.clock_offsets[tid])
+            if tid in self.clock_correction_s:
+                clock["corrected_by_s"] = float(self.clock_correction_s[tid])
+                clock["fit_before_correction"] = dict(self.clock_offsets_before_correction.get(tid, {}))
+            entry["clock_offset"] = clock
+            trials[tid] = entry
+        th = {f: getattr(self.thresholds, f) for f in self.thresholds.__dataclass_fields__}
+        return _json({"cleaned": self.cleaned, "summary": self.summary(), "n_blanked": self.n_blanked,
+                      "clock_offset_convention": "radar_offset_s > 0: the radar's time stamps are late, a radar sample "
+                                                 "stamped t is the speed at t - radar_offset_s (magnetometer clock as "
+                                                 "reference)",
+                      "thresholds": th, "trials": trials})
+
+    def summary(self) -> str:
+        """One line: what was cleaned, left out and flagged."""
+        parts = []
+        by_kind: dict[str, int] = {}
+        for e in self.trials.values():
+            for b in e["blanked"]:
+                by_kind[b["kind"]] = by_kind.get(b["kind"], 0) + b["n"]
+        if by_kind:
+            parts.append("blanked " + " and ".join(f"{n} {k} sample{'s' if n != 1 else ''}" for k, n in sorted(by_kind.items())))
+        kept = sum(f.kind in ("spike", "clipped") for f in self.findings) if not self.cleaned else 0
+        if kept:
+            parts.append(f"{kept} spike/clipped finding{'s' if kept != 1 else ''} NOT blanked (cleaning off)")
+        gaps = sum(len(e["gaps"]) for e in self.trials.values())
+        if gaps:
+            parts.append(f"{gaps} gap{'s' if gaps != 1 else ''} not fitted")
+        early = sum(sum(e["not_used_before_free_flight"].values()) for e in self.trials.values())
+        if early:
+            parts.append(f"{early} sample{'s' if early != 1 else ''} before free flight not used")
+        if self.clock_correction_s:
+            parts.append("radar clock offset corrected and refitted: " + ", ".join(
+                f"{t} {v * 1e3:+.2f} ms" for t, v in self.clock_correction_s.items()))
+        if self.clock_flagged:
+            parts.append("radar clock offset flagged: " + ", ".join(
+                f"{t} {self.clock_offsets[t]['radar_offset_s'] * 1e3:+.2f} ms" for t in self.clock_flagged))
+        elif self.trigger_flagged and not self.clock_correction_s:
+            parts.append("start times disagree in " + ", ".join(self.trigger_flagged)
+                         + (" (not confirmed by the fit)" if self.clock_offsets else ""))
+        return "data: " + ("; ".join(parts) if parts else "no faults found")
+
+    def notes(self) -> list[str]:
+        """Human-readable lines for ``estimates.json`` ``notes`` (one per finding and per flagged offset)."""
+        out = []
+        for f in self.findings:
+            where = _name(f.file)
+            if f.kind in ("spike", "clipped"):
+                what = "blanked, not fitted" if self.cleaned else "NOT blanked (cleaning off): fitted as measured"
+                out.append(f"data: {f.trial}: {where}: {f.message}: {what}")
+            elif f.kind in ("gap", "time_gap"):
+                out.append(f"data: {f.trial}: {where}: {f.message}: not fitted")
+            elif f.kind == "before_free_flight":
+                out.append(f"data: {f.trial}: {where}: {f.message}")
+            elif f.kind == "clock_offset":
+                out.append(f"data: {f.trial}: {f.message}")
+        for tid, e in self.clock_offsets.items():
+            out += _clock_notes(tid, e, self.trials.get(tid, {}), self.clock_correction_s.get(tid),
+                                self.clock_offsets_before_correction.get(tid))
+        return out
+
+
+def _clock_notes(tid: str, e: Mapping[str, Any], trial: Mapping[str, Any], corrected: float | None,
+                 before: Mapping[str, Any] | None) -> list[str]:
+    trig = trial.get("clock_offset", {}).get("trigger_check", {})
+    out = []
+    if corrected is not None:
+        b = before or {}
+        out.append(f"clock: {tid}: the radar clock appeared offset by {corrected * 1e3:+.2f} ms "
+                   f"(sd {b.get('sd_s', float('nan')) * 1e3:.2f} ms) relative to the magnetometer; its time stamps were "
+                   f"shifted by {-corrected * 1e3:+.2f} ms and the campaign refitted"
+                   + (f" (offset left after the refit: {e['radar_offset_s'] * 1e3:+.2f} ms)"
+                      if e.get("radar_offset_s") is not None else ""))
+        return out
+    if e.get("flagged"):
+        tau, sd = e["radar_offset_s"], e["sd_s"]
+        late = "late" if tau > 0 else "early"
+        line = (f"clock: {tid}: the radar clock appears offset by {tau * 1e3:+.2f} ms (sd {sd * 1e3:.2f} ms) relative to "
+                f"the magnetometer: its time stamps are {abs(tau) * 1e3:.2f} ms {late} (a radar sample stamped t is the "
+                f"speed at t {'-' if tau > 0 else '+'} {abs(tau) * 1e3:.2f} ms), worth about "
+                f"{e.get('velocity_shift_m_s', float('nan')):.2f} m/s of speed. The fit took it up in V0 and in the "
+                "coefficients it shares with the other trials, which are biased: check the recorders' trigger and "
+                "time base, or refit with the stamps shifted (bayesaero fit --correct-clock)")
+        alt = e.get("alternative")
+        if alt and alt.get("delta_chi2") is not None and alt["delta_chi2"] < 10.0:
+            line += (f"; the data tell this only weakly from an offset of {alt['radar_offset_s'] * 1e3:+.2f} ms in "
+                     f"{alt['trial']} (chi-square difference {alt['delta_chi2']:.1f})")
+        out.append(line)
+    elif trig.get("flagged"):
+        if e.get("radar_offset_s") is None:
+            out.append(f"clock: {tid}: the start-time check suggests a radar clock offset of "
+                       f"{trig['radar_offset_s'] * 1e3:+.2f} ms; this fit cannot check it ({e.get('reason', 'not determined')})")
+        else:
+            out.append(f"clock: {tid}: the start-time check suggested a radar clock offset of "
+                       f"{trig['radar_offset_s'] * 1e3:+.2f} ms, but the fit finds {e['radar_offset_s'] * 1e3:+.2f} ms "
+                       f"(sd {e['sd_s'] * 1e3:.2f} ms): more likely a recorder that started late than an offset")
+    return out
+
+
+def _json(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+def _trial_report(before: Trial, after: Trial, findings: Sequence[Finding], cleaned: bool) -> dict:
+    t0 = before.free_flight_from_s
+    rt, mt = np.asarray(before.radar.time_s), np.asarray(before.magnetometer.time_s)
+    rv0, mv0 = np.asarray(before.radar.velocity_m_s), np.asarray(before.magnetometer.values)
+    rv1, mv1 = np.asarray(after.radar.velocity_m_s), np.asarray(after.magnetometer.values)
+    entries = []
+    for f in findings:
+        d = f.as_dict()
+        d["action"] = KEPT if (f.kind in CLEANED_KINDS and not cleaned) else ACTIONS.get(f.kind, "reported")
+        entries.append(d)
+    blanked = [{"file": f.file, "kind": f.kind, "channel": f.channel, "n": int(sum(b - a for a, b in f.samples)),
+                "samples": [list(r) for r in f.samples], "lines": [list(r) for r in f.lines],
+                "times": [list(r) for r in f.times]}
+               for f in findings if cleaned and f.kind in CLEANED_KINDS and f.samples]
+    gaps = [{"file": f.file, "kind": f.kind, "severity": f.severity, "channel": f.channel, "n": f.value,
+             "samples": [list(r) for r in f.samples], "lines": [list(r) for r in f.lines],
+             "times": [list(r) for r in f.times]} for f in findings if f.kind in ("gap", "time_gap")]
+    off = start_offset_s(rt, mt, t0)
+    trig = [f for f in findings if f.kind == "clock_offset"]
+    return {
+        "findings": entries,
+        "blanked": blanked,
+        "n_blanked": {"radar": int((np.isfinite(rv0) & ~np.isfinite(rv1)).sum()),
+                      "magnetometer": int((np.isfinite(mv0) & ~np.isfinite(mv1)).sum())},
+        "gaps": gaps,
+        "not_used_before_free_flight": {"radar": int(((rt < t0) & np.isfinite(rv0)).sum()),
+                                        "magnetometer": int(((mt < t0) & np.isfinite(mv0).any(axis=1)).sum())},
+        "fitted_samples": {"radar": int(((rt >= t0) & np.isfinite(rv1)).sum()),
+                           "magnetometer": int(np.isfinite(mv1[mt >= t0]).sum())},
+        "clock_offset": {"trigger_check": {
+            "magnetometer_minus_radar_start_s": off if np.isfinite(off) else None,
+            "radar_offset_s": -off if np.isfinite(off) else None,
+            "flagged": bool(trig),
+            "method": "first time stamps at or after free flight of the two series (data only)"}},
+    }
+
+
+def prepare_campaign(campaign: Campaign, *, clean: bool = True,
+                     thresholds: Thresholds = DEFAULT_THRESHOLDS) -> tuple[Campaign, DataReport]:
+    """Diagnose a campaign before a fit, refuse what cannot be fitted, blank what would bias it.
+
+    Runs :func:`diagnose`; a trial with an error finding (too few samples) is refused
+    with an :class:`~bayesaero.errors.InputError` that names the trial, the file and the
+    rule (as ``bayesaero check``). With ``clean`` the samples of spike and clipped
+    findings are blanked (:func:`clean_trial`; blank = missing to every fit). Gaps,
+    samples before free flight and a start-time mismatch change nothing in the data (the
+    fits already skip missing and early samples); they are reported.
+
+    Returns
+    -------
+    campaign : Campaign
+        The campaign to fit (the same object when nothing was blanked).
+    report : DataReport
+        Per trial what was found and what was done (``report.as_dict()`` is JSON-ready;
+        ``report.notes()`` gives lines for a results file, ``report.summary()`` one line).
+
+    Raises
+    ------
+    InputError
+        One problem per error finding.
+    """
+    from ..errors import InputError, Problem
+
+    findings = diagnose(campaign, thresholds)
+    errors = [f for f in findings if f.severity == "error"]
+    if errors:
+        raise InputError([Problem(f.file, f"trial {f.trial} cannot be fitted: [{f.kind}] {f.message}"
+                                          + (f" ({f.suggestion})" if f.suggestion else "")) for f in errors])
+    by_trial = {tid: [f for f in findings if f.trial == tid] for tid in campaign.trials}
+    trials, reports = {}, {}
+    for tid, trial in campaign.trials.items():
+        fs = by_trial[tid]
+        new = clean_trial(trial, fs) if clean and any(f.kind in CLEANED_KINDS for f in fs) else trial
+        trials[tid] = new
+        reports[tid] = _trial_report(trial, new, fs, clean)
+    changed = any(trials[t] is not campaign.trials[t] for t in trials)
+    out = replace(campaign, trials=trials) if changed else campaign
+    return out, DataReport(tuple(findings), bool(clean), reports, thresholds)
+
+
+def shift_radar_clock(campaign: Campaign, offsets_s: Mapping[str, float]) -> Campaign:
+    """The campaign with the radar time stamps of some trials moved by ``-offset`` (s).
+
+    ``offsets_s`` holds radar clock offsets in the convention of
+    :func:`fitted_clock_offsets` (positive: the stamps are late); after the shift a radar
+    sample stamped t is the speed at t. Samples that move before free flight are then
+    not used.
+    """
+    trials = dict(campaign.trials)
+    for tid, tau in offsets_s.items():
+        tr = trials[tid]
+        trials[tid] = replace(tr, radar=RadarSeries(np.asarray(tr.radar.time_s) - float(tau), tr.radar.velocity_m_s))
+    return replace(campaign, trials=trials)
+
+
+# ---------------------------------------------------------------------------------------
+# After a fit: the radar clock offset from the fitted model
+# ---------------------------------------------------------------------------------------
+
+
+def _offset_information(items: Sequence[tuple], solver: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Schur complement of the radar clock offsets at a least-squares optimum.
+
+    ``items``: per trial ``(tid, data, solution, aero, x0, uncertainty)``. A radar clock
+    offset tau_i of trial i enters its radar residuals (sigma units) as the column
+    ``g_i = dV/dt / sigma`` (the data stamped t are the model at t - tau). At the optimum
+    (``J^T r = 0``) the linearised joint least squares over (parameters, offsets) gives
+    the offsets' information ``S = G^T G - (J^T G)^T C (J^T G)`` with ``C`` the fit's
+    covariance ``(J^T J)^-1`` and the gradient ``b = G^T r``: ``tau = -S^-1 b``.
+
+    Returns ``S (k, k)``, ``b (k,)`` and the mean ``|dV/dt|`` per trial (m/s^2).
+    """
+    from ..engine import solve
+
+    k = len(items)
+    gg, b, vdot_mean = np.zeros(k), np.zeros(k), np.zeros(k)
+    cols: list[np.ndarray] = []
+    uncs = []
+    for j, (tid, data, sol, aero, x0, unc) in enumerate(items):
+        t, sig = data.case.radar_time, float(data.sigma_radar)
+        st, V = np.asarray(sol.state_time, float), np.asarray(sol.states[:, 0], float)
+        vdot = np.interp(t, st, np.gradient(V, st))
+        g = vdot / sig
+        r = (np.asarray(data.radar, float) - np.asarray(sol.velocity, float)) / sig
+        gg[j], b[j], vdot_mean[j] = g @ g, g @ r, float(np.mean(np.abs(vdot))) if vdot.size else np.nan
+        sens = solve(data.case, aero, None, np.asarray(x0, float), solver=solver, sensitivities=True)[data.case.id]
+        index = {p: i for i, p in enumerate(sens.parameter_names)}
+        ok = np.isfinite(np.diag(unc.covariance))
+        m = np.zeros(len(unc.names))
+        for i, name in enumerate(unc.names):
+            bare = name[len(tid) + 1:] if name.startswith(tid + ".") else name
+            if ok[i] and "." not in bare and bare in index:
+                m[i] = -(np.asarray(sens.d_velocity[:, index[bare]]) / sig) @ g
+        cols.append(m)
+        uncs.append(unc)
+    S = np.diag(gg)
+    for a in range(k):
+        for c in range(a, k):
+            if uncs[a] is not uncs[c]:
+                continue  # independent fits: no shared parameters
+            unc = uncs[a]
+            ok = np.isfinite(np.diag(unc.covariance))
+            C = np.where(np.outer(ok, ok), unc.covariance, 0.0)
+            v = cols[a] @ C @ cols[c]
+            S[a, c] -= v
+            if c != a:
+                S[c, a] -= v
+    return S, b, vdot_mean
+
+
+def _joint(S: np.ndarray, b: np.ndarray, free: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Joint offsets of the trials ``free`` (others held at 0): estimates and covariance."""
+    idx = list(free)
+    if not idx:
+        return np.zeros(0), np.zeros((0, 0))
+    Sf = S[np.ix_(idx, idx)]
+    try:
+        cov = np.linalg.inv(Sf)
+    except np.linalg.LinAlgError:
+        cov = np.full(Sf.shape, np.nan)
+    if not (np.all(np.isfinite(cov)) and np.all(np.diag(cov) > 0)):
+        cov = np.full(Sf.shape, np.nan)
+    return -cov @ b[idx], cov
+
+
+def fitted_clock_offsets(fit: Any, thresholds: Thresholds = DEFAULT_THRESHOLDS,
+                         seed: Sequence[str] = ()) -> dict[str, dict]:
+    """Radar clock offset of each trial relative to its magnetometer, from a fitted multiple fit.
+
+    Why not simply :func:`estimate_clock_offset` of the radar against the fitted
+    prediction: the flight equations are autonomous, so the fit absorbs an offset into
+    the initial state (V0 moves by ``|dV/dt| tau``). What it cannot absorb is the
+    disagreement with the magnetometer of this trial and the other trials, through the
+    coefficients they share. The offset is therefore estimated jointly with all fitted
+    parameters, linearised at the optimum (:func:`_offset_information`); the residual
+    misfit alone would give about half the offset and blame trials at the same Mach
+    number as well.
+
+    Which trials get a free offset: ``seed`` (e.g. the trials flagged by the start-time
+    check), then, one at a time, the trial whose offset lowers the chi-square most
+    (forward selection), while that offset exceeds ``fit_clock_offset_warn_s`` and
+    ``fit_clock_offset_z`` of its sd. Offsets of all trials at once are not determined
+    (a common radar-magnetometer offset is nearly absorbed); trials at the same Mach
+    number trade offsets, so each selected trial names the runner-up and the chi-square
+    difference.
+
+    A single fit fits each trial's own coefficients and absorbs the offset entirely:
+    every trial is reported "not determined".
+
+    Returns
+    -------
+    dict trial id -> dict
+        ``radar_offset_s`` (positive: the radar stamps are late), ``sd_s``, ``z``,
+        ``flagged``, ``freed`` (offset free in the joint estimate; the others are
+        conditional on it), ``velocity_shift_m_s`` (mean ``|dV/dt| x offset``),
+        ``alternative`` (for selected trials), ``status`` ("not determined" when the sd
+        exceeds ``fit_clock_offset_warn_s``), ``reason``.
+    """
+    th = thresholds
+    if not hasattr(fit, "solutions_"):  # a SingleFit
+        reason = ("a single fit fits each trial's own coefficients and V0, which absorb a radar-magnetometer offset "
+                  "completely; use the multiple fit")
+        trials = getattr(fit, "results_", {})
+        return {t: {"radar_offset_s": None, "sd_s": None, "flagged": False, "status": "not determined",
+                    "reason": reason} for t in trials}
+    ids = list(fit.solutions_)
+    if not getattr(fit, "converged_", False):
+        return {t: {"radar_offset_s": None, "sd_s": None, "flagged": False, "status": "not determined",
+                    "reason": "the fit did not converge"} for t in ids}
+    items = [(t, fit.data_[t], fit.solutions_[t], fit.aero_, fit.x0_[t], fit.uncertainty_) for t in ids]
+    S, b, vdot = _offset_information(items, fit.solver)
+    free = [ids.index(t) for t in seed if t in ids]
+    chosen: dict[int, dict] = {}
+
+    def candidates() -> list[tuple[float, int, float, float]]:
+        out = []
+        for j in range(len(ids)):
+            if j in free:
+                continue
+            est, cov = _joint(S, b, free + [j])
+            e, var = est[-1], cov[-1, -1]
+            if np.isfinite(var) and var > 0:
+                out.append((e * e / var, j, e, float(np.sqrt(var))))
+        return sorted(out, reverse=True)
+
+    while True:
+        cand = candidates()
+        eligible = [c for c in cand if abs(c[2]) > th.fit_clock_offset_warn_s and c[0] > th.fit_clock_offset_z ** 2]
+        if not eligible:
+            break
+        best = eligible[0]
+        rest = [c for c in cand if c[1] != best[1]]
+        chosen[best[1]] = ({"trial": ids[rest[0][1]], "radar_offset_s": rest[0][2], "delta_chi2": best[0] - rest[0][0]}
+                           if rest else None)
+        free.append(best[1])
+    est_f, cov_f = _joint(S, b, free)
+    out: dict[str, dict] = {}
+    for j, tid in enumerate(ids):
+        if j in free:
+            k = free.index(j)
+            e, var = float(est_f[k]), float(cov_f[k, k])
+        else:
+            est, cov = _joint(S, b, free + [j])
+            e, var = float(est[-1]), float(cov[-1, -1])
+        others = [ids[i] for i in free if i != j]
+        if not (np.isfinite(var) and var > 0):
+            out[tid] = {"radar_offset_s": None, "sd_s": None, "flagged": False, "freed": j in free,
+                        "status": "not determined", "reason": "no information on the offset at this optimum"}
+            continue
+        sd = float(np.sqrt(var))
+        flagged = abs(e) > th.fit_clock_offset_warn_s and abs(e) > th.fit_clock_offset_z * sd
+        entry = {"radar_offset_s": e, "sd_s": sd, "z": e / sd, "flagged": bool(flagged and j in free),
+                 "freed": j in free, "conditional_on": others, "velocity_shift_m_s": float(vdot[j] * abs(e)),
+                 "status": "determined" if sd <= th.fit_clock_offset_warn_s else "not determined"}
+        if sd > th.fit_clock_offset_warn_s:
+            entry["reason"] = (f"sd {sd * 1e3:.2f} ms: this trial's magnetometer and the shared coefficients do not "
+                               f"resolve an offset of {th.fit_clock_offset_warn_s * 1e3:g} ms")
+        if j in chosen and chosen[j] is not None:
+            entry["alternative"] = chosen[j]
+        out[tid] = entry
+    return out
+
+
 __all__ = [
     "Finding", "Thresholds", "DEFAULT_THRESHOLDS", "diagnose", "diagnose_trial", "clean_trial",
     "runs", "nan_runs", "time_gaps", "find_spikes", "robust_local_fit", "find_clipping", "first_valid_time", "start_offset_s",
-    "estimate_clock_offset",
+    "estimate_clock_offset", "DataReport", "prepare_campaign", "shift_radar_clock", "fitted_clock_offsets", "ACTIONS",
 ]

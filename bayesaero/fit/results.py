@@ -22,7 +22,7 @@ mean Mach number (the correlation is block-diagonal over ``<trial>.<name>``).
 (m/s)^2), ``magnetometer_per_sample`` the same on the magnetometer ((unit)^2), and the
 ``*_chi2_per_sample`` values the same in sigma units. Further keys: ``fixed`` (weights
 not fitted, at their values), ``envelope``, ``derived`` (CNa), ``notes``, ``iterations``
-and ``provenance`` (package versions, command, time).
+and ``provenance`` (command, package versions, seed, time: :mod:`bayesaero.provenance`).
 
 Beside it :func:`fit_campaign` writes ``predictions/`` (a campaign folder of the fitted
 signals at the measured time stamps, readable by ``bayesaero check``);
@@ -33,11 +33,9 @@ residual figures, ``summary.json``, ``index.html``) and, for the multiple fit,
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 import os
-import platform
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -46,6 +44,7 @@ import numpy as np
 from ..campaign import Campaign, load_campaign
 from ..dynamics import INITIAL_STATE_NAMES
 from ..errors import InputError, Problem
+from ..provenance import provenance
 from ..tomlfile import write_text_atomic
 from .derived import cna_from_cg_pairs, figure_data, stability_along
 from .uncertainty import Uncertainty
@@ -78,13 +77,8 @@ def _correlation(unc: Uncertainty, names: Sequence[str] | None = None) -> dict:
 
 
 def _provenance(command: str | None) -> dict:
-    import scipy
-
-    from .. import __version__
-
-    return {"bayesaero": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
-            "python": platform.python_version(), "command": command,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    """The shared :func:`bayesaero.provenance.provenance`; ``seed`` is None (the fits draw no random numbers)."""
+    return provenance(command, seed=None)
 
 
 def _noise(data) -> dict:

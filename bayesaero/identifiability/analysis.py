@@ -212,7 +212,7 @@ def _initial_states(campaign: Campaign, trials: Sequence[str], x0: Any) -> dict[
         state = given if given is not None else campaign.trials[tid].truth_x0
         if state is None:
             problems.append(Problem(tid, "no initial state: the trial has no complete [truth] block; pass x0 "
-                                         "(e.g. the estimates of a fit)", key="x0"))
+                                         "(--states: e.g. the estimates.json of a fit)", key="x0"))
             continue
         out[tid] = np.asarray(state, dtype=float)
     if problems:
@@ -250,16 +250,16 @@ def parameter_scales(names: Sequence[str], campaign: Campaign, values: np.ndarra
     return np.array(out)
 
 
-def _channels(outputs: Sequence[str] | str) -> tuple[str, ...]:
+def _channels(outputs: Sequence[str] | str, origin: str = "--outputs") -> tuple[str, ...]:
     if isinstance(outputs, str):
         outputs = [o.strip() for o in outputs.split(",") if o.strip()]
     chans: list[str] = []
     for o in outputs:
         if o not in OUTPUT_GROUPS:
-            raise InputError(Problem("outputs", f"unknown output {o!r}; choose among {', '.join(OUTPUT_GROUPS)}"))
+            raise InputError(Problem(origin, f"unknown output {o!r}; choose among {', '.join(OUTPUT_GROUPS)}"))
         chans += [c for c in OUTPUT_GROUPS[o] if c not in chans]
     if not chans:
-        raise InputError(Problem("outputs", "no output selected"))
+        raise InputError(Problem(origin, "no output selected"))
     return tuple(c for c in CHANNELS if c in chans)
 
 
@@ -272,8 +272,10 @@ def _split(spec: Sequence[str] | str | None) -> list[str] | None:
 
 
 def resolve_parameters(names: Sequence[str] | str | None, campaign: Campaign, trials: Sequence[str],
-                       stage: str = "combined") -> tuple[str, ...]:
+                       stage: str = "combined", origin: str = "--parameters") -> tuple[str, ...]:
     """Column names for parameter names (see the module docstring), checked against the stage.
+
+    ``origin`` names the option in error messages (``--parameters``, ``--prior-known``).
 
     ``None`` means every parameter of the stage: the initial states of every trial, then
     every aerodynamic weight of the vehicle.
@@ -293,7 +295,7 @@ def resolve_parameters(names: Sequence[str] | str | None, campaign: Campaign, tr
         elif name in x0_cols:
             cols = [name]
         else:
-            problems.append(Problem("parameters", f"unknown parameter {name!r}: not a weight of vehicle "
+            problems.append(Problem(origin, f"unknown parameter {name!r}: not a weight of vehicle "
                                                   f"{campaign.vehicle.name} ({', '.join(aero_names)}), nor an initial "
                                                   f"state ({', '.join(INITIAL_STATE_NAMES)}, or <trial>.<state> of "
                                                   f"trials {', '.join(trials)})"))
@@ -301,7 +303,7 @@ def resolve_parameters(names: Sequence[str] | str | None, campaign: Campaign, tr
         wrong = [c for c in cols if ("." in c) == (stage == "aero") and stage != "combined"]
         if wrong:
             what = "aerodynamic weights" if stage == "aero" else "initial states"
-            problems.append(Problem("parameters", f"{name}: stage {stage!r} analyses {what} only"))
+            problems.append(Problem(origin, f"{name}: stage {stage!r} analyses {what} only"))
             continue
         out += [c for c in cols if c not in out]
     if problems:
@@ -429,7 +431,7 @@ class IdentifiabilityResult:
         return self.collinearity.gamma([self.parameters.index(n) for n in names])
 
     def to_dict(self) -> dict[str, Any]:
-        """The content of ``identifiability.json`` (non-finite numbers as null)."""
+        """The content of ``identifiability.json`` (non-finite numbers as null), less its ``provenance``."""
         by_size = [{"k": b.k, "best_subset": [self.parameters[j] for j in b.subset], "gamma": _number(b.gamma),
                     "log10_gamma": _number(math.log10(b.gamma)) if b.gamma > 0 else None,
                     "class": self.thresholds.classify(b.gamma)} for b in self.collinearity.by_size]
@@ -570,30 +572,30 @@ def analyse(
     """
     stage = "combined" if stage is None else stage
     if stage not in STAGES:
-        raise InputError(Problem("stage", f"unknown stage {stage!r}; choose among {', '.join(STAGES)}"))
+        raise InputError(Problem("--stage", f"unknown stage {stage!r}; choose among {', '.join(STAGES)}"))
     trial_ids = _split(trials) or list(campaign.trials)
     unknown = [t for t in trial_ids if t not in campaign.trials]
     if unknown:
-        raise InputError([Problem("trials", f"no trial {t!r} in campaign {campaign.name} "
+        raise InputError([Problem("--trials", f"no trial {t!r} in campaign {campaign.name} "
                                             f"({', '.join(campaign.trials)})") for t in unknown])
     if normalization not in NORMALIZATIONS:
-        raise InputError(Problem("normalization", f"unknown normalization {normalization!r}; choose among "
+        raise InputError(Problem("--normalization", f"unknown normalization {normalization!r}; choose among "
                                                   f"{', '.join(NORMALIZATIONS)}"))
     if definition not in DEFINITIONS:
-        raise InputError(Problem("definition", f"unknown definition {definition!r}; choose among {', '.join(DEFINITIONS)}"))
+        raise InputError(Problem("--definition", f"unknown definition {definition!r}; choose among {', '.join(DEFINITIONS)}"))
     channels = _channels(outputs)
-    prior_channels = channels if prior_outputs is None else _channels(prior_outputs)
+    prior_channels = channels if prior_outputs is None else _channels(prior_outputs, "prior_outputs")
     vals = _aero_values(campaign, values)
     states = _initial_states(campaign, trial_ids, x0)
-    known = resolve_parameters(_split(prior_known) or [], campaign, trial_ids, "combined") if prior_known else ()
+    known = resolve_parameters(_split(prior_known) or [], campaign, trial_ids, "combined", "--prior-known") if prior_known else ()
     columns = tuple(c for c in resolve_parameters(parameters, campaign, trial_ids, stage) if c not in known)
     if not columns:
-        raise InputError(Problem("parameters", "no parameter left to analyse"))
+        raise InputError(Problem("--parameters", "no parameter left to analyse"))
     all_channels = tuple(c for c in CHANNELS if c in channels or (known and c in prior_channels))
     full, envelope = build_global_sensitivity(campaign, columns + known, all_channels, trial_ids, vals, states,
                                               scales)
     if normalization == "noise" and not full.noise_known:
-        raise InputError(Problem("normalization", "normalization 'noise' needs the noise levels of every trial "
+        raise InputError(Problem("--normalization", "normalization 'noise' needs the noise levels of every trial "
                                                   "and output; some are unknown (use 'mean_abs')"))
     g = full.select(range(len(columns)), channels)
     S = g.normalized(normalization)
@@ -650,8 +652,18 @@ def analyse_two_stage(campaign: Campaign, **options: Any) -> dict[str, Identifia
 # --------------------------------------------------------------------------- files
 
 
-def write_identifiability_json(result: IdentifiabilityResult, out_dir: str | os.PathLike) -> Path:
-    """Write ``identifiability.json`` atomically; returns its path."""
+def write_identifiability_json(result: IdentifiabilityResult, out_dir: str | os.PathLike, *,
+                               command: str | None = None) -> Path:
+    """Write ``identifiability.json`` atomically; returns its path.
+
+    The file holds :meth:`IdentifiabilityResult.to_dict` and a ``provenance`` entry
+    (:func:`bayesaero.provenance.provenance`: ``command``, default ``sys.argv``, package
+    versions, time; ``seed`` null: the analysis draws no random numbers).
+    """
+    from ..provenance import provenance
+
+    doc = result.to_dict()
+    doc["provenance"] = provenance(command, seed=None)
     path = Path(out_dir) / FILE_NAME
-    write_text_atomic(path, result.to_json())
+    write_text_atomic(path, json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
     return path

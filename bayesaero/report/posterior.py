@@ -155,25 +155,84 @@ def plot_cmq_bands(data: Mapping[str, Any], *, figsize=(6.5, 4.0)) -> Figure:
     return fig
 
 
-def write_posterior_figures(tree, out_dir: str | Path, *, aero=None, names: Sequence[str] | None = None,
-                            envelope: Any = None, truth: Any = None, dpi: float = 120.0) -> list[Path]:
-    """Correlation heat map, contraction bars and (with ``aero``) Cmq bands as PNGs in ``out_dir``."""
-    from ..bayes.posterior import identifiability
+def plot_predictive_bands(bands: Mapping[str, Mapping[str, Any]], *, trial: str = "", prob: float = 0.9,
+                          figsize=(7.0, 6.0)) -> Figure:
+    """Posterior predictive band and measurements of one trial, one panel per channel.
 
+    ``bands`` is ``predictive_check(...)["bands"][trial]``: per channel ``time``,
+    ``lower``, ``median``, ``upper`` and ``observed``. Artists: gids ``"band-<channel>"``,
+    ``"median-<channel>"``, ``"observed-<channel>"``.
+    """
+    fig = _figure(figsize)
+    channels = list(bands)
+    axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, ch in zip(axes, channels):
+        b = bands[ch]
+        t = np.asarray(b["time"], float)
+        ax.fill_between(t, b["lower"], b["upper"], color="C0", alpha=0.3, lw=0, gid=f"band-{ch}",
+                        label=f"{prob:.0%} predictive")
+        ax.plot(t, b["median"], color="C0", lw=0.8, gid=f"median-{ch}", label="median")
+        ax.plot(t, b["observed"], ".", color="k", ms=1.0, gid=f"observed-{ch}", label="measured")
+        ax.set_ylabel("V (m/s)" if ch == "V" else ch)
+    axes[0].set_title(f"{trial}: posterior predictive")
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    return fig
+
+
+def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *, tree=None, aero=None,
+                            envelope: Any = None, truth: Any = None,
+                            predictive: Mapping[str, Any] | None = None, dpi: float = 120.0) -> list[Path]:
+    """Correlation heat map, contraction bars, Cmq bands and predictive bands as PNGs in ``out_dir``.
+
+    Parameters
+    ----------
+    ident : mapping
+        :func:`bayesaero.bayes.posterior.identifiability` of the sampled weights.
+    tree : DataTree, optional
+        ``posterior.nc``; with ``aero`` (a description holding Cmq) gives ``cmq_posterior.png``.
+    predictive : mapping, optional
+        :func:`bayesaero.bayes.predictive.predictive_check`: one
+        ``predictive_<trial>.png`` per trial.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    post = tree["posterior"]["aero"]
-    if names is None:
-        var = post.var(("chain", "draw")).values
-        names = [str(n) for n, v in zip(post["parameter"].values, var) if v > 0]
-    ident = identifiability(tree, list(names))
     figs = {"posterior_correlation.png": plot_posterior_correlation(ident["correlation"], ident["names"]),
             "posterior_contraction.png": plot_contraction(ident["contraction"])}
-    if aero is not None and "Cmq" in aero.tables:
+    if tree is not None and aero is not None and "Cmq" in aero.tables:
         figs["cmq_posterior.png"] = plot_cmq_bands(cmq_band_data(tree, aero, envelope=envelope, truth=truth))
+    for trial, bands in (predictive or {}).get("bands", {}).items():
+        figs[f"predictive_{trial}.png"] = plot_predictive_bands(bands, trial=trial, prob=predictive.get("prob", 0.9))
     paths = []
     for name, fig in figs.items():
         p = out / name
         save_figure_atomic(fig, p, dpi)
         paths.append(p)
     return paths
+
+
+def plot_prior_sensitivity(summary: Mapping[str, Any], *, figsize=None) -> Figure:
+    """Shift of every weight's posterior mean per variant, in baseline posterior sds.
+
+    ``summary`` is :func:`bayesaero.bayes.sweep.compare`'s result. One row per weight, one
+    marker per variant; the band +-``limits.shift_sd`` is shaded. Artists: gid
+    ``"shift-<variant>"`` per variant, ``"shift-limit"``.
+    """
+    names = list(summary["parameters"])
+    variants = [v for v in summary["variants"] if v != summary["baseline"]]
+    fig = _figure(figsize or (6.5, 1.2 + 0.3 * len(names)))
+    ax = fig.add_subplot()
+    lim = float(summary["limits"]["shift_sd"])
+    ax.axvspan(-lim, lim, color="0.9", gid="shift-limit")
+    ax.axvline(0.0, color="0.5", lw=0.8)
+    y = np.arange(len(names))
+    for k, v in enumerate(variants):
+        dy = (k - (len(variants) - 1) / 2) * 0.6 / max(len(variants), 1)
+        x = [summary["shift_sd"][v].get(n, np.nan) for n in names]
+        ax.plot(x, y + dy, "o", ms=4, label=v, gid=f"shift-{v}")
+    ax.set_yticks(y, names)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"posterior mean shift (baseline '{summary['baseline']}' sd)")
+    ax.set_title("Prior sensitivity")
+    ax.legend(fontsize=7, loc="lower right")
+    return fig

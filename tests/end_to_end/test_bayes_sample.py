@@ -1,7 +1,7 @@
 """Reduced Basic Finner posterior in CI time: 2 trials x 0.08 s (models B2 and C2, two
 c.g. positions), magnetometer 1 kHz, CD0, Cma0, Cmq0 free (others at the truth), the
 hierarchy on (one zero-sum Cmq0 contrast; Cma0's only contrast is the c.g. transfer),
-2 chains x 200 draws with nutpie."""
+2 chains x 200 draws with nutpie, 100 posterior predictive draws."""
 
 import dataclasses
 import json
@@ -22,7 +22,8 @@ def run(tmp_path_factory):
     trials = tuple(dataclasses.replace(tp, duration_s=0.08, magnetometer_rate_hz=1000.0) for tp in plan.trials[:2])
     camp = simulate(dataclasses.replace(plan, trials=trials), seed=0)
     out = tmp_path_factory.mktemp("bayes")
-    tree = sample(camp, out, draws=200, tune=200, chains=2, seed=1, sampler="nutpie", free=FREE, hierarchical=True)
+    tree = sample(camp, out, draws=200, tune=200, chains=2, seed=1, sampler="nutpie", free=FREE, hierarchical=True,
+                  predictive=100)
     return camp, out, tree
 
 
@@ -104,3 +105,49 @@ def test_log_prior_matches_the_model_density(run):
         vals.append((float(f(pt)), float(total.values[c, d])))
     diffs = [m - t for m, t in vals]
     assert np.ptp(diffs) < 1e-6 * max(1.0, abs(vals[0][0]))
+
+
+def test_posterior_predictive_covers_the_measurements(run):
+    """The predictive group has observed_data's variables and dims; the central 90 %
+    predictive band holds about 90 % of the measured samples (model and noise right): over
+    all channels 0.84-0.95, each channel (41 radar, 81 magnetometer samples: binomial sd
+    0.05 and 0.03) at least 0.7. A band without the measurement noise (parameter
+    uncertainty only) would be far narrower than the noise and fail."""
+    _, out, tree = run
+    pp, obs = tree["posterior_predictive"], tree["observed_data"]
+    assert set(pp.data_vars) == set(obs.data_vars)
+    for v in obs.data_vars:
+        assert pp[v].dims[2:] == obs[v].dims
+    diag = json.loads((out / "diagnostics.json").read_text())
+    values = [c for cov in diag["predictive_coverage_90"].values() for c in cov.values()]
+    assert len(values) == 8 and min(values) >= 0.7, diag["predictive_coverage_90"]
+    assert 0.84 <= np.mean(values) <= 0.95, diag["predictive_coverage_90"]
+
+
+def test_convergence_verdict_and_provenance_are_written(run):
+    """diagnostics.json and estimates.json say whether the posterior converged and why not;
+    posterior_identifiability.json holds the correlation of the sampled weights."""
+    _, out, _ = run
+    diag = json.loads((out / "diagnostics.json").read_text())
+    est = json.loads((out / "estimates.json").read_text())
+    assert isinstance(diag["converged"], bool) and est["converged"] == diag["converged"]
+    assert diag["converged"] == (not diag["problems"])
+    assert diag["settings"]["draws"] == 200 and diag["settings"]["chains"] == 2
+    ident = json.loads((out / "posterior_identifiability.json").read_text())
+    assert ident["names"] == FREE and np.allclose(np.diag(ident["correlation"]), 1.0)
+
+
+def test_convergence_rules():
+    """R-hat, ESS per chain and the divergence fraction each make a posterior unusable."""
+    from bayesaero.bayes.sample import convergence
+
+    good = {"rhat": {"a": 1.002}, "ess_bulk": {"a": 900.0}, "ess_tail": {"a": 800.0}, "divergences": 0,
+            "divergence_fraction": 0.0, "tree_depth": {"max": 5}}
+    assert convergence(good, 2) == (True, [], [])
+    for change, word in (({"rhat": {"a": 1.03}}, "R-hat"), ({"ess_bulk": {"a": 150.0}}, "ESS bulk"),
+                         ({"divergences": 20, "divergence_fraction": 0.01}, "divergent")):
+        ok, problems, _ = convergence(good | change, 2)
+        assert not ok and word in problems[0]
+    ok, problems, warnings = convergence(good | {"divergences": 2, "divergence_fraction": 0.001}, 2)
+    assert ok and "divergent" in warnings[0]
+    assert not convergence(good, 1)[0]

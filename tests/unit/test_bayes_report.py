@@ -70,7 +70,11 @@ def test_cmq_bands_follow_the_draws_and_show_the_envelope(probe, tmp_path):
     assert {"band-90", "band-50", "median", "prior-90", "truth", "envelope-lower", "envelope-upper"} <= gids
     lower = fig.axes[0].findobj(lambda x: x.get_gid() == "envelope-lower")[0]
     np.testing.assert_allclose(lower.get_ydata(), -2.0)
-    paths = write_posterior_figures(tree, tmp_path, aero=aero, envelope=env)
+    from bayesaero.bayes.posterior import identifiability
+
+    var = tree["posterior"]["aero"].var(("chain", "draw")).values
+    names = [str(n) for n, v in zip(tree["posterior"]["parameter"].values, var) if v > 0]
+    paths = write_posterior_figures(identifiability(tree, names), tmp_path, tree=tree, aero=aero, envelope=env)
     assert {p.name for p in paths} == {"posterior_correlation.png", "posterior_contraction.png", "cmq_posterior.png"}
     assert all(p.stat().st_size > 1000 for p in paths) and not list(tmp_path.glob(".*tmp*"))
 

@@ -21,8 +21,11 @@ from bayesaero.campaign.faults import (
     estimate_clock_offset,
     find_clipping,
     find_spikes,
+    fitted_clock_offsets,
     nan_runs,
+    prepare_campaign,
     runs,
+    shift_radar_clock,
     start_offset_s,
     time_gaps,
 )
@@ -340,3 +343,90 @@ def test_findings_of_a_read_campaign_name_its_files(finner, tmp_path):
     line = (tmp_path / "c" / "trials" / "case3" / "magnetometer.csv").read_text().splitlines()[f.lines[0][0] - 1]
     assert float(line.split(",")[0]) == pytest.approx(tr.magnetometer.time_s[1500])
     assert float(line.split(",")[1]) == pytest.approx(m[1500, 0])
+
+
+# --- acting on the diagnosis before a fit (prepare_campaign) -------------------------------
+
+
+def test_find_clipping_names_short_runs_at_the_rail_of_a_clipped_channel():
+    x = np.sin(np.linspace(0, 200, 260))  # ~8 samples per cycle: flat tops of 1-2 samples
+    y = np.minimum(x, 0.8)
+    y[100:106] = 0.8                       # and one long one
+    out = find_clipping(y, 3)
+    at_rail = np.flatnonzero(y == 0.8)
+    assert sorted(i for a, b, *_ in out for i in range(a, b)) == list(at_rail)
+    assert min(b - a for a, b, *_ in out) < 3 <= max(b - a for a, b, *_ in out)
+    # a channel whose maximum is reached once or twice only is not clipped
+    z = x.copy()
+    z[[10, 11]] = 2.0
+    assert find_clipping(z, 3) == []
+
+
+def test_prepare_campaign_blanks_spikes_and_clips_and_reports_every_action(finner):
+    import json
+
+    tr = finner.trials["case4"]
+    m = np.array(tr.magnetometer.values)
+    m[[400, 1234], 1] += 2e-6
+    rail = 0.8 * np.nanmax(m[:, 2])
+    m[m[:, 2] >= rail, 2] = rail
+    m[2000:2100, 0] = np.nan
+    messy = dataclasses.replace(finner, trials={**finner.trials, "case4": with_mag(tr, values=m)})
+    prepared, report = prepare_campaign(messy)
+    out = prepared.trials["case4"].magnetometer.values
+    assert np.isnan(out[[400, 1234], 1]).all() and np.isnan(out[m[:, 2] == rail, 2]).all()
+    assert prepared.trials["case1"] is finner.trials["case1"]
+    doc = json.loads(json.dumps(report.as_dict(), allow_nan=False))
+    t = doc["trials"]["case4"]
+    spike = next(b for b in t["blanked"] if b["kind"] == "spike")
+    assert spike["channel"] == "hy" and spike["lines"] == [[402, 402], [1236, 1236]]
+    assert t["n_blanked"]["magnetometer"] == 2 + int((m[:, 2] == rail).sum())
+    assert [g["samples"] for g in t["gaps"]] == [[[2000, 2100]]]
+    assert {f["kind"]: f["action"] for f in t["findings"]} == {
+        "spike": "blanked: not fitted", "clipped": "blanked: not fitted", "gap": "not fitted (missing samples)"}
+    assert t["fitted_samples"]["magnetometer"] == int(np.isfinite(out).sum())
+    assert doc["trials"]["case1"]["findings"] == [] and doc["cleaned"] is True
+    assert report.summary().startswith("data: blanked ") and "1 gap not fitted" in report.summary()
+    assert sum("blanked, not fitted" in n for n in report.notes()) == 2
+    # --no-clean: the same report, nothing blanked
+    kept, report2 = prepare_campaign(messy, clean=False)
+    assert kept is messy and report2.n_blanked == 0
+    assert {f["action"] for f in report2.as_dict()["trials"]["case4"]["findings"]} >= {"kept (cleaning off): fitted as measured"}
+
+
+def test_prepare_campaign_refuses_a_trial_with_too_few_samples(finner):
+    from bayesaero.errors import InputError
+
+    tr = finner.trials["case2"]
+    v = np.full(len(tr.radar), np.nan)
+    v[:5] = tr.radar.velocity_m_s[:5]
+    with pytest.raises(InputError) as err:
+        prepare_campaign(dataclasses.replace(finner, trials={**finner.trials, "case2": with_radar(tr, v=v)}))
+    (p,) = err.value.problems
+    assert p.file == "trials/case2/radar.csv" and p.rule.startswith("trial case2 cannot be fitted: [too_few_samples]")
+
+
+def test_prepare_clean_campaign_changes_nothing_and_reports_the_start_check(finner):
+    prepared, report = prepare_campaign(finner)
+    assert prepared is finner and report.n_blanked == 0 and report.summary() == "data: no faults found"
+    assert report.notes() == [] and report.trigger_flagged == ()
+    chk = report.as_dict()["trials"]["case1"]["clock_offset"]["trigger_check"]
+    assert chk["radar_offset_s"] == 0 and chk["flagged"] is False
+    tr = finner.trials["case1"]
+    late = dataclasses.replace(finner, trials={**finner.trials, "case1": with_radar(tr, t=tr.radar.time_s + 0.005)})
+    _, report = prepare_campaign(late)
+    assert report.trigger_flagged == ("case1",)
+    assert report.as_dict()["trials"]["case1"]["clock_offset"]["trigger_check"]["radar_offset_s"] == pytest.approx(0.005)
+
+
+def test_shift_radar_clock_and_single_fit_offsets(finner):
+    tr = finner.trials["case3"]
+    moved = shift_radar_clock(finner, {"case3": 0.004})
+    assert np.allclose(moved.trials["case3"].radar.time_s, tr.radar.time_s - 0.004)
+    assert moved.trials["case1"] is finner.trials["case1"]
+
+    class SingleLike:  # a fitted SingleFit has results_ and no solutions_
+        results_ = {"case3": None}
+
+    (e,) = fitted_clock_offsets(SingleLike()).values()
+    assert e["status"] == "not determined" and "single fit" in e["reason"] and not e["flagged"]

@@ -1,0 +1,150 @@
+"""Laplace approximation of the campaign posterior: the fast method of prior-sensitivity studies.
+
+The maximum a posteriori point is found in the sampler's unconstrained space (the whitened
+``z`` and the log-transformed scales) by L-BFGS-B on the model's log density and its
+gradient (the engine's sensitivities); the Hessian there comes from central differences
+of that gradient (the engine gives no second derivatives). Draws of ``N(map, -H^-1)`` are
+pushed through the model's deterministics, so the result has the posterior group layout
+of NUTS (``aero``, ``x0``, hierarchy and noise variables, one chain) and every summary of
+:mod:`.sample` and :mod:`.posterior` applies.
+
+It costs about ``2 n + 100`` gradient evaluations (n unconstrained dimensions: ~3 s for
+the built-in Basic Finner campaign) instead of thousands of NUTS steps, and is exact for a
+Gaussian posterior; where the posterior is not Gaussian (a scale near zero, an envelope
+the posterior presses against) use NUTS.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+
+class LaplaceError(RuntimeError):
+    """The posterior mode could not be found or its Hessian is not negative definite."""
+
+
+def _ravel(model):
+    """Value variables of the model and (ravel, unravel) between point dicts and vectors."""
+    point = model.initial_point()
+    names = [v.name for v in model.value_vars]
+    shapes = [np.shape(point[n]) for n in names]
+    sizes = [int(np.prod(s)) for s in shapes]
+
+    def ravel(p):
+        return np.concatenate([np.asarray(p[n], float).ravel() for n in names])
+
+    def unravel(x):
+        out, i = {}, 0
+        for n, s, k in zip(names, shapes, sizes):
+            out[n] = np.asarray(x[i:i + k]).reshape(s)
+            i += k
+        return out
+
+    return point, ravel, unravel
+
+
+def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, max_iter: int = 500,
+            prior_draws: int = 0) -> xr.DataTree:
+    """Laplace approximation of a model built by :func:`~bayesaero.bayes.build_model`.
+
+    Parameters
+    ----------
+    model : pm.Model
+    draws : int
+        Draws from the Gaussian approximation (one chain).
+    seed : int
+    fd_step : float
+        Step of the central differences of the gradient, in the unconstrained space
+        (whitened: unit scale).
+    max_iter : int
+        L-BFGS-B iterations.
+    prior_draws : int
+        With a model of :func:`~bayesaero.bayes.build_model`, also this many draws of the
+        weights and initial states from their priors (group ``prior``, for the posterior
+        contraction).
+
+    Returns
+    -------
+    xarray.DataTree
+        Groups ``posterior`` (chain 0, ``draws`` draws), ``sample_stats`` (``lp``) and
+        ``prior`` when asked; attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
+        ``optimizer`` (scipy's message).
+
+    Raises
+    ------
+    LaplaceError
+        When the optimizer fails or the Hessian at the mode is not negative definite.
+    """
+    from scipy.optimize import minimize
+
+    t0 = time.perf_counter()
+    point, ravel, unravel = _ravel(model)
+    logp = model.compile_logp()
+    dlogp = model.compile_dlogp()
+    n_grad = 0
+
+    def f(x):
+        nonlocal n_grad
+        n_grad += 1
+        p = unravel(x)
+        v = float(logp(p))
+        g = np.asarray(dlogp(p), float)
+        if not np.isfinite(v) or not np.all(np.isfinite(g)):
+            return 1e30, np.zeros_like(x)
+        return -v, -g
+
+    x0 = ravel(point)
+    res = minimize(f, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": 1e-6})
+    if not np.isfinite(res.fun) or res.fun >= 1e29:
+        raise LaplaceError(f"no finite posterior mode found ({res.message})")
+    x = res.x
+    n = x.size
+    H = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = fd_step
+        H[:, j] = -(f(x + e)[1] - f(x - e)[1]) / (2 * fd_step)  # Hessian of logp
+    H = 0.5 * (H + H.T)
+    w, V = np.linalg.eigh(-H)
+    if w.min() <= 1e-12 * max(w.max(), 0.0):  # flat (unidentified) or saddle directions
+        raise LaplaceError(f"the Hessian at the mode is not negative definite (smallest curvature {w.min():.3g}): "
+                           "the posterior is not Gaussian there; use NUTS")
+    rng = np.random.default_rng(seed)
+    samples = x[None, :] + ((V / np.sqrt(w)) @ rng.standard_normal((n, draws))).T
+    names = [v.name for v in model.value_vars]
+    outs = list(model.free_RVs) + list(model.deterministics)
+    seen, keep = set(), []
+    for v in outs:
+        if v.name not in seen:
+            seen.add(v.name)
+            keep.append(v)
+    import pytensor
+
+    fn = pytensor.function(model.value_vars, model.replace_rvs_by_values(keep), on_unused_input="ignore")
+    vals = [fn(*[unravel(s)[k] for k in names]) for s in samples]
+    coords = {k: list(v) for k, v in model.coords.items()}
+    data = {}
+    for j, v in enumerate(keep):
+        arr = np.stack([np.asarray(r[j]) for r in vals])[None]
+        dims = ("chain", "draw") + tuple(model.named_vars_to_dims.get(v.name, ()))
+        if len(dims) != arr.ndim:
+            dims = ("chain", "draw") + tuple(f"{v.name}_dim_{i}" for i in range(arr.ndim - 2))
+        data[v.name] = (dims, arr)
+    post = xr.Dataset(data, coords={"chain": [0], "draw": np.arange(draws),
+                                    **{k: c for k, c in coords.items() if c is not None}})
+    stats = xr.Dataset({"lp": (("chain", "draw"), np.full((1, draws), -res.fun))}, coords={"chain": [0],
+                                                                                          "draw": np.arange(draws)})
+    from .sample import _prior_group
+
+    tree = xr.DataTree.from_dict({"posterior": post, "sample_stats": stats,
+                                  **({"prior": _prior_group(model, prior_draws, seed)} if prior_draws else {})})
+    tree.attrs.update(method="laplace", map_logp=float(-res.fun), n_gradient=n_grad, optimizer=str(res.message),
+                      wall_time_s=time.perf_counter() - t0, smallest_curvature=float(w.min()))
+    return tree
+
+
+__all__ = ["LaplaceError", "laplace"]

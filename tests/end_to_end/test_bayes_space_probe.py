@@ -1,0 +1,103 @@
+"""Space-probe posterior (issue 5): Cmq inside its envelope, dynamically unstable near Mach 1
+and stable at Mach 2.5-3, as in the truth.
+
+CI uses the Laplace approximation of the same model (the full NUTS posterior, 2 x 1000
+draws, is in benchmarks/bayes.json ``space_probe``: R-hat 1.006, the same sign pattern
+with probability 1). The built-in campaign (table 1.4 test matrix: Mach 2 -> 0.9 and
+Mach 3 -> 1.3) starts from its multiple fit.
+"""
+
+import numpy as np
+import pytest
+
+from bayesaero.bayes import build_model, model_info
+from bayesaero.bayes.laplace import laplace
+from bayesaero.bayes.priors import coefficient_design, envelope_pressure
+from bayesaero.fit import fit_campaign
+from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+
+#: Posterior probability that counts as "shows": the truth's sign at 95 %.
+SIGN_PROBABILITY = 0.95
+
+
+@pytest.fixture(scope="module")
+def posterior(tmp_path_factory):
+    camp = simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
+    _, doc, _ = fit_campaign(camp, "multiple", tmp_path_factory.mktemp("fit"), None)
+    model = build_model(camp, init=doc)
+    return camp, model, laplace(model, draws=2000, seed=0)
+
+
+def _cmq(camp, tree, mach):
+    G = coefficient_design(camp.vehicle.aero, "Cmq", np.array([mach]), 0.0)[0]
+    a = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values
+    return a @ G, float(G @ camp.truth.vector)
+
+
+def test_cmq_unstable_near_mach1_and_stable_at_high_mach(posterior):
+    """P(Cmq > 0) at Mach 1 and P(Cmq < 0) at Mach 2.5 and 3 above 95 %, each 90 %
+    interval holding the truth's value."""
+    camp, _, tree = posterior
+    for mach, sign in ((1.0, 1), (2.5, -1), (3.0, -1)):
+        d, truth = _cmq(camp, tree, mach)
+        assert np.sign(truth) == sign
+        assert np.mean(np.sign(d) == sign) > SIGN_PROBABILITY, mach
+        lo, hi = np.quantile(d, [0.05, 0.95])
+        assert lo <= truth <= hi, (mach, lo, truth, hi)
+
+
+def test_cmq_stays_inside_its_envelope(posterior):
+    """No draw leaves the vehicle's Cmq envelope and none presses against it."""
+    _, model, tree = posterior
+    info = model_info(model)
+    (env,) = [e for e in info.envelopes if e.coefficient == "Cmq"]
+    a = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values
+    p = envelope_pressure(env, a)
+    assert p["outside"] == 0.0 and p["near_lower"] < 0.05 and p["near_upper"] < 0.05
+
+
+def test_posterior_correlations_reproduce_the_collinearity_findings(posterior, tmp_path):
+    """Issue 5 vs issue 3 on the same campaign, all 17 weights free: the drag trio that the
+    radar cannot separate well (a posteriori collinearity index of [CD0, CD1, CD2] from
+    radar above 100; thesis 158) is strongly correlated in the posterior (|r| > 0.9) and
+    the condition number of its posterior correlation sub-matrix (the Bayesian gamma_K)
+    is above 100 too, while the determined Mach terms contract by more than 0.9."""
+    from bayesaero.bayes.posterior import identifiability
+    from bayesaero.identifiability import analyse
+
+    camp, _, _ = posterior
+    _, doc, _ = fit_campaign(camp, "multiple", tmp_path / "fit", None)
+    model = build_model(camp, init=doc, free="all")
+    tree = laplace(model, draws=4000, seed=1, prior_draws=4000)
+    names = list(model_info(model).free)
+    post = identifiability(tree, names)
+    corr = np.array(post["correlation"])
+    trio = [names.index(n) for n in ("CD0", "CD1", "CD2")]
+    assert min(abs(corr[i, j]) for i in trio for j in trio if i < j) > 0.9
+    assert np.linalg.cond(corr[np.ix_(trio, trio)]) > 100
+    radar = analyse(camp, parameters=["CD0", "CD1", "CD2", "CD3", "CD4", "CD5"], outputs=("radar",))
+    assert radar.gamma(["CD0", "CD1", "CD2"]) > 100
+    for n in ("CD0", "Cma0", "Cmq0"):
+        assert post["contraction"][n] > 0.9, n
+
+
+def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(tmp_path):
+    """Built-in Basic Finner campaign, all 24 weights free, CFD priors: the weights the a
+    posteriori analysis finds insensitive (C1 fails: CLa4, Cmq4 on flights below 11 deg)
+    barely contract (Cmq4 below 0.1: prior-dominated; CLa4 below 0.5), and the drag trio
+    is the most correlated set (|r| > 0.99), as the collinearity analysis says."""
+    from bayesaero.bayes.posterior import identifiability
+    from bayesaero.identifiability import analyse
+
+    camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
+    _, doc, _ = fit_campaign(camp, "multiple", tmp_path / "fit", None)
+    model = build_model(camp, init=doc, free="all")
+    tree = laplace(model, draws=4000, seed=1, prior_draws=4000)
+    names = list(model_info(model).free)
+    post = identifiability(tree, names)
+    insensitive = set(analyse(camp).insensitive) & set(names)
+    assert insensitive == {"CLa4", "Cmq4"}
+    assert "Cmq4" in post["prior_dominated"] and post["contraction"]["CLa4"] < 0.5
+    corr = np.array(post["correlation"])
+    trio = [names.index(n) for n in ("CD0", "CD1", "CD2")]
+    assert min(abs(corr[i, j]) for i in trio for j in trio if i < j) > 0.99

@@ -126,8 +126,27 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _resumable(args: argparse.Namespace, job: str, settings: dict, seed: int | None, result: str, reused: str,
+               run) -> dict:
+    """Run a resumable job in ``args.out`` (:func:`bayesaero.pipeline.open_run`): a complete
+    run is read back from ``result``, an interrupted one with the same settings resumed;
+    returns the job's document (``run()``'s return value, or ``result`` read back)."""
+    from .pipeline import close_run, open_run
+
+    out = Path(args.out)
+    state = open_run(out, job, settings, force=args.force, command=_command(args), seed=seed)
+    if state == "complete":
+        print(f"{out}: this {job} run is complete (nothing to do; --force to run it again)")
+        return json.loads((out / result).read_text())
+    if state == "resume":
+        print(f"{out}: resuming ({reused} reused)", file=sys.stderr)
+    doc = run()
+    close_run(out)
+    return doc
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
-    from .pipeline import close_run, open_run, run_fit
+    from .pipeline import run_fit
 
     clean, correct = getattr(args, "clean", True), getattr(args, "correct_clock", False)
     campaign = _load(args.campaign)  # bad input is refused before --out is touched
@@ -135,15 +154,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
                 "clean": clean, "correct_clock": correct}
     out = Path(args.out)
     command = _command(args)
-    state = open_run(out, "fit", settings, force=args.force, command=command)
-    if state == "complete":
-        doc = json.loads((out / "estimates.json").read_text())
-        print(f"{out}: this fit is complete (nothing to do; --force to fit again)")
-    else:
-        # A fit takes seconds: an interrupted one is simply run again (its files are replaced atomically).
-        doc = run_fit(campaign, args.strategy, out, parameters=args.parameters, command=command,
-                      clean=clean, correct_clock=correct)
-        close_run(out)
+    # A fit takes seconds: an interrupted one is simply run again (its files are replaced atomically).
+    doc = _resumable(args, "fit", settings, None, "estimates.json", "nothing (the fit runs again)",
+                     lambda: run_fit(campaign, args.strategy, out, parameters=args.parameters, command=command,
+                                     clean=clean, correct_clock=correct))
     if doc.get("data", {}).get("summary"):
         print(doc["data"]["summary"])
     state = "converged" if doc.get("converged") else "NOT converged"
@@ -152,7 +166,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
-    from .pipeline import close_run, open_run, run_sample
+    from .pipeline import run_sample
 
     free = "all" if args.parameters == "all" else _names(args.parameters)
     settings = {"campaign": Path(args.campaign), "draws": args.draws, "tune": args.tune, "chains": args.chains,
@@ -168,18 +182,12 @@ def cmd_sample(args: argparse.Namespace) -> int:
         from .bayes.model import read_init
 
         read_init(args.init)
-    state = open_run(args.out, "sample", settings, force=args.force, command=command, seed=args.seed)
     out = Path(args.out)
-    if state == "complete":
-        diag = json.loads((out / "diagnostics.json").read_text())
-        print(f"{out}: this run is complete (nothing to do; --force to sample again)")
-    else:
-        if state == "resume":
-            print(f"{out}: resuming (finished chains and the start fit are reused)", file=sys.stderr)
-        diag = run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains, seed=args.seed,
-                          sampler=args.sampler, init=args.init, likelihood=args.likelihood, free=free,
-                          predictive=args.predictive, cores=args.cores, command=command)
-        close_run(out)
+    diag = _resumable(args, "sample", settings, args.seed, "diagnostics.json", "finished chains and the start fit",
+                      lambda: run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains,
+                                         seed=args.seed, sampler=args.sampler, init=args.init,
+                                         likelihood=args.likelihood, free=free, predictive=args.predictive,
+                                         cores=args.cores, command=command))
     print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s",
                                                           "resumed_chains")}))
     print(f"wrote {out / 'posterior.nc'}, {out / 'estimates.json'}, {out / 'diagnostics.json'}")
@@ -193,7 +201,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     from .bayes.sweep import load_sweep
-    from .pipeline import close_run, open_run, run_sensitivity
+    from .pipeline import run_sensitivity
 
     sweep = load_sweep(args.sweep)  # bad sweep files and campaigns are refused before anything is written
     campaign = _load(args.campaign)
@@ -203,17 +211,10 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
         model_options(v, campaign)
     settings = {"campaign": Path(args.campaign), "sweep": Path(args.sweep), "study": sweep.settings()}
     command = _command(args)
-    state = open_run(args.out, "sensitivity", settings, force=args.force, command=command, seed=sweep.seed)
     out = Path(args.out)
-    if state == "complete":
-        summary = json.loads((out / "sensitivity.json").read_text())
-        print(f"{out}: this study is complete (nothing to do; --force to run it again)")
-    else:
-        if state == "resume":
-            print(f"{out}: resuming (finished variants are kept)", file=sys.stderr)
-        summary = run_sensitivity(campaign, args.sweep, out, cores=args.cores, command=command,
-                                  progress=lambda line: print(line, file=sys.stderr))
-        close_run(out)
+    summary = _resumable(args, "sensitivity", settings, sweep.seed, "sensitivity.json", "finished variants",
+                         lambda: run_sensitivity(campaign, args.sweep, out, cores=args.cores, command=command,
+                                                 progress=lambda line: print(line, file=sys.stderr)))
     print(f"prior-sensitive weights (shift > {summary['limits']['shift_sd']} sd or sd ratio beyond "
           f"{summary['limits']['sd_ratio']}): {', '.join(summary['prior_sensitive']) or '(none)'}")
     print(f"wrote {out / 'sensitivity.json'}")

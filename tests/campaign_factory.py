@@ -110,3 +110,47 @@ def set_line(path: Path, line: int, text: str) -> None:
     lines = path.read_text().split("\n")
     lines[line - 1] = text
     path.write_text("\n".join(lines))
+
+
+def with_mag(trial, t=None, values=None):
+    """The trial with its magnetometer time stamps and/or values replaced."""
+    import dataclasses
+
+    from bayesaero.campaign import MagnetometerSeries
+
+    m = trial.magnetometer
+    return dataclasses.replace(trial, magnetometer=MagnetometerSeries(m.time_s if t is None else t,
+                                                                      m.values if values is None else values))
+
+
+def with_radar(trial, t=None, v=None):
+    """The trial with its radar time stamps and/or velocities replaced."""
+    import dataclasses
+
+    from bayesaero.campaign import RadarSeries
+
+    r = trial.radar
+    return dataclasses.replace(trial, radar=RadarSeries(r.time_s if t is None else t, r.velocity_m_s if v is None else v))
+
+
+#: Header of a tiny simulation plan (ISL-like air, the thesis's Earth field); add trials with :func:`plan_trial`.
+PLAN_HEADER = """\
+name = "tiny"
+vehicle = "basic_finner"
+[atmosphere]
+density_kg_m3 = 1.225
+speed_of_sound_m_s = 340.3
+[earth_field]
+north = 2.1e-5
+east = 0.5e-6
+down = 4.3e-5
+"""
+
+
+def plan_trial(id: str, model: str, mach0: float, **keys) -> str:
+    """A ``[[trials]]`` table of a plan: noise 0.3 m/s and 1e-7, plus ``keys`` in order."""
+    keys = {"noise_radar_m_s": 0.3, "noise_magnetometer": 1.0e-7} | keys
+    lines = ["[[trials]]", f'id = "{id}"', f'model = "{model}"', f"mach0 = {mach0}"]
+    lines += [f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"' for k, v in keys.items()]
+    return "\n".join(lines).replace("'", '"') + "\n"
+

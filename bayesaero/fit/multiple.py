@@ -41,7 +41,7 @@ from ..aero import TERMS, AeroDescription, basis, split_parameter_name
 from ..campaign import Campaign
 from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4
-from ..errors import InputError, Problem
+from ..errors import InputError, IntegrationError, Problem
 from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters
 from .derived import cna_curve, residuals_of, stability_along, trial_costs
 from .residuals import EnvelopePenalty, LaunchDirection, OutputError, envelope_limits, fit_selected, flight_ranges, state_grid
@@ -248,10 +248,25 @@ class MultipleFit:
             return OutputError(data_now, start_aero, free_now, x0_now, solver=self.solver, launch=launch,
                                penalties=penalties, sparse=self.sparse)
 
-        sel = fit_selected(make_problem, data, free, x0, magnitude,
-                           lambda names, th: resolve_bounds(names, th, self.bounds, defaults),
-                           lambda mags: x_scales(mags, self.x_scale), max_nfev=self.max_nfev, rcond=self.rcond,
-                           max_relative_sd=self.max_relative_sd)
+        def run_selected():
+            return fit_selected(make_problem, data, free, x0, magnitude,
+                                lambda names, th: resolve_bounds(names, th, self.bounds, defaults),
+                                lambda mags: x_scales(mags, self.x_scale), max_nfev=self.max_nfev, rcond=self.rcond,
+                                max_relative_sd=self.max_relative_sd)
+
+        try:
+            sel = run_selected()
+        except IntegrationError as exc:
+            # The single fits' projection may not fly every trial (a bad single fit, e.g. on
+            # faulty data): start from the vehicle description instead; if that fails too,
+            # the start is an input problem and the error stands.
+            values = aero.vector.copy()
+            for k, v in (self.start or {}).items():
+                values[aero.parameter_names.index(k)] = float(v)
+            start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
+            notes.append(f"the single fits' projection does not fly {exc.trial} ({exc.reason} at t = "
+                         f"{exc.time_s:.4g} s); the multiple fit started from the vehicle's nominal weights")
+            sel = run_selected()
         problem, m = sel.problem, sel.minimum
         vals, x0_fit = problem.unpack(m.theta)
         fitted = aero.with_values(dict(zip(aero.parameter_names, vals)))

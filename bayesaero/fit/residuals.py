@@ -843,6 +843,15 @@ def fit_selected(make_problem, data: Sequence[TrialData], free, x0: Mapping[str,
         if not new:
             break
         held.update(new)
+        reached = {n: theta[n] for n in new}
         for n in new:  # back to the start value
             theta[n] = dict(zip(probe.parameter_names, probe.pack()))[n]
+        _, x0_try = probe.unpack(np.array([theta[n] for n in probe.parameter_names]))
+        nxt = make_problem(subset([n for n in free if n not in held]), data, x0_try)
+        try:
+            nxt.evaluate(np.array([theta[n] for n in nxt.parameter_names]), sensitivities=False, raise_on_failure=True)
+        except IntegrationError:
+            # The start values of the newly held parameters do not fly with the others' fitted
+            # values (e.g. the flight tumbles): hold them where this round left them instead.
+            theta.update(reached)
     return SelectedFit(problem, m, unc, held, data, iterations, failures)

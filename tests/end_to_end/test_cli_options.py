@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/ holds mutations
 
+from campaign_factory import PLAN_HEADER, plan_trial  # noqa: E402
 from mutations import toml_mutation  # noqa: E402
 
 from bayesaero.cli import MAX_SEED, build_parser, main  # noqa: E402
@@ -34,43 +35,12 @@ SETTINGS = settings(max_examples=EXAMPLES, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 FILE_SETTINGS = settings(SETTINGS, max_examples=max(1, EXAMPLES * 5 // 8))  # each example may run a command
 
-TINY_PLAN = """\
-name = "tiny"
-vehicle = "basic_finner"
-[atmosphere]
-density_kg_m3 = 1.225
-speed_of_sound_m_s = 340.3
-[earth_field]
-north = 2.1e-5
-east = 0.5e-6
-down = 4.3e-5
-[[trials]]
-id = "a"
-model = "C2"
-mach0 = 1.8
-alpha0_deg = 3.0
-free_flight_from_s = 0.01
-duration_s = 0.1
-radar_rate_hz = 1000.0
-magnetometer_rate_hz = 2000.0
-noise_radar_m_s = 0.3
-noise_magnetometer = 1.0e-7
-[[trials]]
-id = "b"
-model = "D2"
-mach0 = 2.6
-alpha0_deg = 2.0
-free_flight_from_s = 0.01
-duration_s = 0.1
-radar_rate_hz = 1000.0
-magnetometer_rate_hz = 2000.0
-noise_radar_m_s = 0.3
-noise_magnetometer = 1.0e-7
-frame = "raw"
-gain = [2.0e4, 2.1e4, 1.9e4]
-misalignment = [[1.0, 0.01, 0.0], [0.0, 1.0, -0.02], [0.01, 0.0, 1.0]]
-offset = [0.1, -0.05, 0.02]
-"""
+TINY_PLAN = PLAN_HEADER + plan_trial(
+    "a", "C2", 1.8, alpha0_deg=3.0, free_flight_from_s=0.01, duration_s=0.1, radar_rate_hz=1000.0,
+    magnetometer_rate_hz=2000.0) + plan_trial(
+    "b", "D2", 2.6, alpha0_deg=2.0, free_flight_from_s=0.01, duration_s=0.1, radar_rate_hz=1000.0,
+    magnetometer_rate_hz=2000.0, frame="raw", gain=[2.0e4, 2.1e4, 1.9e4],
+    misalignment=[[1.0, 0.01, 0.0], [0.0, 1.0, -0.02], [0.01, 0.0, 1.0]], offset=[0.1, -0.05, 0.02])
 
 
 @pytest.fixture(scope="module")

@@ -17,10 +17,11 @@ import json
 import numpy as np
 import pytest
 
-from bayesaero.campaign import MagnetometerSeries, RadarSeries, write_campaign
+from bayesaero.campaign import write_campaign
 from bayesaero.errors import InputError
 from bayesaero.pipeline import run_fit
 
+from tests.campaign_factory import with_mag, with_radar
 from tests.end_to_end.test_fit_campaign import errors_in_sd, off_nominal_campaign
 
 #: Largest |estimate - truth| / sd of a weight (and of an initial state) for "fitted".
@@ -41,16 +42,6 @@ def clean(basic_finner_plan):
 def with_trials(campaign, **trials):
     return dataclasses.replace(campaign, trials={**campaign.trials, **trials})
 
-
-def with_mag(trial, t=None, values=None):
-    m = trial.magnetometer
-    return dataclasses.replace(trial, magnetometer=MagnetometerSeries(m.time_s if t is None else t,
-                                                                      m.values if values is None else values))
-
-
-def with_radar(trial, t=None, v=None):
-    r = trial.radar
-    return dataclasses.replace(trial, radar=RadarSeries(r.time_s if t is None else t, r.velocity_m_s if v is None else v))
 
 
 def assert_covers_truth(doc, campaign, x0_skip=()):
@@ -295,3 +286,20 @@ def test_cli_fit_passes_no_clean_and_prints_the_summary(monkeypatch, tmp_path, c
     assert "data: blanked 3 spike samples" in capsys.readouterr().out
     assert main(["fit", "camp", "--out", str(tmp_path / "p"), "--correct-clock"]) == 0
     assert seen["clean"] is True and seen["correct_clock"] is True
+
+
+def test_clipped_channel_kept_does_not_crash_the_fit(clean, tmp_path_factory):
+    """With cleaning off, the clipped case5 spoils its single fit so that the projected
+    start tumbles case1: the multiple fit restarts from the nominal weights (said in the
+    notes), rejects the proposals that tumble, and says that it did not converge -- it
+    never stops with an integration error. The clipping stays named in the notes."""
+    tr = clean.trials["case5"]
+    m = np.array(tr.magnetometer.values)
+    rail = 0.7 * np.nanmax(m[:, 2])
+    m[m[:, 2] >= rail, 2] = rail
+    doc = fit(with_trials(clean, case5=with_mag(tr, values=m)), tmp_path_factory, "clipped_kept", clean=False)
+    notes = " ".join(doc["notes"])
+    assert "started from the vehicle's nominal weights" in notes
+    assert "clipped" in notes and "NOT blanked" in notes
+    assert doc["converged"] is False and all(p["status"] == "not converged" for p in doc["parameters"].values()
+                                             if not p.get("fixed"))

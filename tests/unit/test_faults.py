@@ -11,7 +11,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bayesaero.campaign import MagnetometerSeries, RadarSeries
 from bayesaero.campaign.faults import (
     DEFAULT_THRESHOLDS,
     Finding,
@@ -30,6 +29,7 @@ from bayesaero.campaign.faults import (
     time_gaps,
 )
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+from tests.campaign_factory import with_mag, with_radar
 
 
 @pytest.fixture(scope="module")
@@ -41,16 +41,6 @@ def finner():
 def probe():
     return simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
 
-
-def with_mag(trial, t=None, values=None):
-    m = trial.magnetometer
-    return dataclasses.replace(trial, magnetometer=MagnetometerSeries(m.time_s if t is None else t,
-                                                                      m.values if values is None else values))
-
-
-def with_radar(trial, t=None, v=None):
-    r = trial.radar
-    return dataclasses.replace(trial, radar=RadarSeries(r.time_s if t is None else t, r.velocity_m_s if v is None else v))
 
 
 def kinds(findings, kind):

@@ -19,42 +19,14 @@ import pytest
 
 import bayesaero
 from bayesaero.cli import main
+from tests.campaign_factory import PLAN_HEADER, plan_trial
 from bayesaero.provenance import PACKAGES, package_version, provenance, read_provenance, write_provenance
 
-TINY_PLAN = """
-name = "tiny"
-vehicle = "basic_finner"
-[atmosphere]
-density_kg_m3 = 1.225
-speed_of_sound_m_s = 340.3
-[earth_field]
-north = 2.1e-5
-east = 0.5e-6
-down = 4.3e-5
-[[trials]]
-id = "a"
-model = "C2"
-mach0 = 1.8
-alpha0_deg = 3.0
-beta0_deg = 1.0
-free_flight_from_s = 0.03
-duration_s = 0.08
-radar_rate_hz = 200.0
-magnetometer_rate_hz = 2000.0
-noise_radar_m_s = 0.3
-noise_magnetometer = 1.0e-7
-[[trials]]
-id = "b"
-model = "D2"
-mach0 = 2.6
-alpha0_deg = 2.0
-free_flight_from_s = 0.03
-duration_s = 0.08
-radar_rate_hz = 200.0
-magnetometer_rate_hz = 2000.0
-noise_radar_m_s = 0.3
-noise_magnetometer = 1.0e-7
-"""
+TINY_PLAN = PLAN_HEADER + "".join(
+    plan_trial(tid, model, mach, **keys, free_flight_from_s=0.03, duration_s=0.08, radar_rate_hz=200.0,
+               magnetometer_rate_hz=2000.0)
+    for tid, model, mach, keys in (("a", "C2", 1.8, {"alpha0_deg": 3.0, "beta0_deg": 1.0}),
+                                   ("b", "D2", 2.6, {"alpha0_deg": 2.0})))
 
 DATA_FILES = ("radar.csv", "magnetometer.csv")
 

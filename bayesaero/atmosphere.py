@@ -127,9 +127,7 @@ def parse_atmosphere(
         problems.add(doc.path, "must be a table", doc.line_of(prefix), prefix)
         return None
     n_before = len(problems.problems)
-    for key in table:
-        if key not in KEYS:
-            problems.add(doc.path, f"unknown key; known: {', '.join(KEYS)}", doc.line_of(f"{prefix}.{key}"), f"{prefix}.{key}")
+    doc.check_keys(problems, table, KEYS, prefix)
     v: dict[str, float | None] = {}
     for key, (low, high, hint) in LIMITS.items():
         v[key] = get_number(doc, table, key, prefix, problems, required=False, positive=True, low=low, high=high, unit_hint=hint)

@@ -158,9 +158,7 @@ def load_plan(path: str | Path) -> Plan:
     data = doc.data
     problems = ProblemCollector()
     vehicle = None
-    for key in data:
-        if key not in _PLAN_KEYS:
-            problems.add(doc.path, f"unknown key; known: {', '.join(_PLAN_KEYS)}", doc.line_of(key), key)
+    doc.check_keys(problems, data, _PLAN_KEYS)
     for key in ("name", "description"):
         if key in data and (not isinstance(data[key], str) or not data[key].strip()):
             problems.add(doc.path, f"must be a non-empty string, got {data[key]!r}", doc.line_of(key), key)
@@ -204,9 +202,7 @@ def load_plan(path: str | Path) -> Plan:
         if not isinstance(t, Mapping):
             problems.add(doc.path, "must be a table", doc.line_of(pre), pre)
             continue
-        for key in t:
-            if key not in _TRIAL_KEYS:
-                problems.add(doc.path, f"unknown key; known: {', '.join(sorted(_TRIAL_KEYS))}", doc.line_of(f"{pre}.{key}"), f"{pre}.{key}")
+        doc.check_keys(problems, t, sorted(_TRIAL_KEYS), pre)
         tid = t.get("id")
         if not isinstance(tid, str) or not tid or "/" in tid or tid in seen:
             problems.add(doc.path, "trial id must be a unique non-empty string without '/'", doc.line_of(f"{pre}.id"), f"{pre}.id")

@@ -84,6 +84,17 @@ class TomlDocument:
     def problem(self, key: str, rule: str) -> Problem:
         return Problem(str(self.path), rule, self.line_of(key), key)
 
+    def check_keys(self, problems, table: Mapping[str, Any], known, prefix: str = "") -> None:
+        """Add to ``problems`` every key of ``table`` (at dotted ``prefix``) that is not ``known``.
+
+        Files are data: a fixed vocabulary of keys, and a misspelt one is named with its
+        line and the keys that exist.
+        """
+        for key in table:
+            if key not in known:
+                dotted = f"{prefix}.{key}" if prefix else key
+                problems.add(self.path, f"unknown key; known: {', '.join(known)}", self.line_of(dotted), dotted)
+
 
 def get_number(
     doc: TomlDocument,

@@ -187,9 +187,7 @@ def parse_mass_properties(
             positive=key not in ("cant_deg", "xcg_from_nose_m"), default=fallback, low=low, high=high, unit_hint=hint,
         )
     known = {"mass_kg", "xcg_from_nose_m", "Ix", "Iy", "Iz", "diameter_m", "length_m", "cant_deg"}
-    for key in table:
-        if key not in known:
-            problems.add(doc.path, f"unknown key; known: {', '.join(sorted(known))}", doc.line_of(f"{prefix}.{key}"), f"{prefix}.{key}")
+    doc.check_keys(problems, table, sorted(known), prefix)
     if len(problems.problems) > n_before:
         return None
     if values["diameter_m"] is None or values["length_m"] is None:
@@ -301,9 +299,7 @@ def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDe
     An envelope gives ``lower`` and ``upper`` as numbers, or as lists over an increasing
     ``mach`` list of the same length, with ``lower < upper`` everywhere.
     """
-    for key in data:
-        if key not in _VEHICLE_KEYS:
-            problems.add(doc.path, f"unknown key; known: {', '.join(_VEHICLE_KEYS)}", doc.line_of(key), key)
+    doc.check_keys(problems, data, _VEHICLE_KEYS)
     envelope = data.get("envelope")
     if envelope is not None and not isinstance(envelope, Mapping):
         problems.add(doc.path, "must be a table of [envelope.<coefficient>] tables", doc.line_of("envelope"), "envelope")
@@ -316,9 +312,7 @@ def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDe
             if not isinstance(table, Mapping):
                 problems.add(doc.path, "must be a table with lower and upper", doc.line_of(key), key)
                 continue
-            for k in table:
-                if k not in ("lower", "upper", "mach"):
-                    problems.add(doc.path, "unknown key; known: lower, upper, mach", doc.line_of(f"{key}.{k}"), f"{key}.{k}")
+            doc.check_keys(problems, table, ("lower", "upper", "mach"), key)
             mach = _finite_list(table["mach"]) if "mach" in table else None
             if "mach" in table and (mach is None or any(b <= a for a, b in zip(mach, mach[1:]))):
                 problems.add(doc.path, "must be a list of increasing finite Mach numbers", doc.line_of(f"{key}.mach"), f"{key}.mach")
@@ -342,9 +336,7 @@ def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDe
     if fit is not None and not isinstance(fit, Mapping):
         problems.add(doc.path, "must be a table", doc.line_of("fit"), "fit")
     elif fit is not None:
-        for k in fit:
-            if k != "parameters":
-                problems.add(doc.path, "unknown key; known: parameters", doc.line_of(f"fit.{k}"), f"fit.{k}")
+        doc.check_keys(problems, fit, ("parameters",), "fit")
         names = fit.get("parameters")
         if names is not None:
             if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):

@@ -305,9 +305,7 @@ def load_prior_tables(path: str | Path | None) -> dict[str, Any]:
         if not isinstance(table, Mapping):
             problems.add(doc.path, "must be a table with mach, value and width", doc.line_of(pre), pre)
             continue
-        for key in table:
-            if key not in CURVE_KEYS:
-                problems.add(doc.path, f"unknown key; known: {', '.join(CURVE_KEYS)}", doc.line_of(f"{pre}.{key}"), f"{pre}.{key}")
+        doc.check_keys(problems, table, CURVE_KEYS, pre)
         for key in ("mach", "value", "width"):
             if key not in table:
                 problems.add(doc.path, "required key is missing", doc.line_of(pre), f"{pre}.{key}")

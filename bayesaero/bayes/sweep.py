@@ -107,9 +107,7 @@ def load_sweep(path: str | Path) -> Sweep:
     doc = TomlDocument(path)
     data = doc.data
     problems = ProblemCollector()
-    for key in data:
-        if key not in TOP_KEYS:
-            problems.add(doc.path, f"unknown key; known: {', '.join(TOP_KEYS)}", doc.line_of(key), key)
+    doc.check_keys(problems, data, TOP_KEYS)
     method = data.get("method", "laplace")
     if method not in METHODS:
         problems.add(doc.path, f"must be one of {', '.join(METHODS)}", doc.line_of("method"), "method")
@@ -124,14 +122,12 @@ def load_sweep(path: str | Path) -> Sweep:
         raw = []
     variants, names = [], set()
     for i, v in enumerate(raw):
-        pre = f"variant[{i}]"
+        pre = f"variant.{i}"
         line = doc.line_of(f"variant.{i}") or doc.line_of("variant")
 
         def ln(key: str, i: int = i, line: int | None = line) -> int | None:
             return doc.line_of(f"variant.{i}.{key}") or line
-        for key in v:
-            if key not in VARIANT_KEYS:
-                problems.add(doc.path, f"unknown key; known: {', '.join(VARIANT_KEYS)}", ln(key), f"{pre}.{key}")
+        doc.check_keys(problems, v, VARIANT_KEYS, pre)
         name = v.get("name")
         if not isinstance(name, str) or not _NAME.match(name):
             problems.add(doc.path, "needs a name of letters, digits, '-' or '_' (it names the result folder)",

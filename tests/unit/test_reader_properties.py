@@ -73,6 +73,17 @@ PLAN_INSERTS = (
 )
 
 
+
+def assert_refused(load, path: Path, key: str, words: list[str]) -> None:
+    """``load()`` raises InputError with a problem at ``key`` naming ``path``, a line and every word of the rule."""
+    with pytest.raises(InputError) as exc:
+        load()
+    hits = [p for p in exc.value.problems if p.key == key]
+    assert hits, exc.value.problems
+    assert hits[0].file == str(path) and hits[0].line is not None
+    for w in words:
+        assert w in hits[0].rule, (w, hits[0])
+
 def test_builtin_plans_load() -> None:
     """The starting points are valid (else every mutation would be refused trivially)."""
     for name, text in PLAN_BASES.items():
@@ -123,14 +134,7 @@ def test_plan_refusals_name_the_key_and_rule(tmp_path: Path, old: str, new: str,
     assert old in text
     path = tmp_path / "plan.toml"
     path.write_text(text.replace(old, new, 1))
-    with pytest.raises(InputError) as exc:
-        load_plan(path)
-    hits = [p for p in exc.value.problems if p.key == key]
-    assert hits, exc.value.problems
-    p = hits[0]
-    assert p.file == str(path) and p.line is not None
-    for w in words:
-        assert w in p.rule, (w, p)
+    assert_refused(lambda: load_plan(path), path, key, words)
 
 
 # ------------------------------------------------------------------------ vehicles
@@ -185,13 +189,7 @@ def test_vehicle_refusals_name_the_key_and_rule(tmp_path: Path, name: str, old: 
     assert old in text
     path = tmp_path / "v.toml"
     path.write_text(text.replace(old, new, 1))
-    with pytest.raises(InputError) as exc:
-        load_vehicle(path)
-    hits = [p for p in exc.value.problems if p.key == key]
-    assert hits, exc.value.problems
-    assert hits[0].file == str(path) and hits[0].line is not None
-    for w in words:
-        assert w in hits[0].rule, (w, hits[0])
+    assert_refused(lambda: load_vehicle(path), path, key, words)
 
 
 # ------------------------------------------------------------------------ predict inputs
@@ -354,13 +352,7 @@ def test_prior_refusals_name_the_key_and_rule(tmp_path: Path, old: str, new: str
     assert old in PRIOR_BASE
     path = tmp_path / "priors.toml"
     path.write_text(PRIOR_BASE.replace(old, new, 1))
-    with pytest.raises(InputError) as exc:
-        load_prior_tables(path)
-    hits = [p for p in exc.value.problems if p.key == key]
-    assert hits, exc.value.problems
-    assert hits[0].file == str(path) and hits[0].line is not None
-    for w in words:
-        assert w in hits[0].rule, (w, hits[0])
+    assert_refused(lambda: load_prior_tables(path), path, key, words)
 
 
 def test_states_and_coefficient_refusals_name_the_key(tmp_path: Path) -> None:

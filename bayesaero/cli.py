@@ -171,7 +171,8 @@ def cmd_sample(args: argparse.Namespace) -> int:
     free = "all" if args.parameters == "all" else _names(args.parameters)
     settings = {"campaign": Path(args.campaign), "draws": args.draws, "tune": args.tune, "chains": args.chains,
                 "seed": args.seed, "sampler": args.sampler, "init": None if args.init is None else Path(args.init),
-                "likelihood": args.likelihood, "parameters": free, "predictive": args.predictive}
+                "likelihood": args.likelihood, "parameters": free, "predictive": args.predictive,
+                "adaptation": args.adaptation}
     command = _command(args)
     campaign = _load(args.campaign)  # bad input is refused before --out is touched
     if isinstance(free, list):
@@ -187,7 +188,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
                       lambda: run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains,
                                          seed=args.seed, sampler=args.sampler, init=args.init,
                                          likelihood=args.likelihood, free=free, predictive=args.predictive,
-                                         cores=args.cores, command=command))
+                                         cores=args.cores, adaptation=args.adaptation, command=command))
     print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s",
                                                           "resumed_chains")}))
     print(f"wrote {out / 'posterior.nc'}, {out / 'estimates.json'}, {out / 'diagnostics.json'}")
@@ -414,6 +415,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also draw N posterior predictive signals (group posterior_predictive, predictive "
                         "coverage in diagnostics.json, figures/predictive_<trial>.png)")
     p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (default: min(chains, CPUs))")
+    p.add_argument("--adaptation", choices=["diag", "low_rank"], default="diag",
+                   help="nutpie mass-matrix adaptation; low_rank also learns correlations the whitening leaves "
+                        "(docs/BAYES.md: on the built-in Basic Finner campaign R-hat 1.006 instead of 1.015, "
+                        "divergences 0.75 %% instead of 0.45 %%)")
     p.add_argument("--likelihood", choices=["normal", "student_t"], default="normal",
                    help="student_t is robust to outliers such as sky-screen spikes")
     p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (default: the fit's set, "

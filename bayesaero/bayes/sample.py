@@ -312,7 +312,7 @@ def _as_tree(res) -> xr.DataTree:
 _FORKED: dict[str, Any] = {}
 
 #: Settings a chain checkpoint must share with the run that reuses it.
-CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "fingerprint")
+CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "adaptation", "fingerprint")
 
 
 def chain_path(chain_dir: str | Path, chain: int) -> Path:
@@ -449,7 +449,7 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
            seed: int = 0, sampler: str = "nutpie", init: str | Path | Mapping[str, Any] | None = None,
            cores: int | None = None, progressbar: bool = False, prior_draws: int = 500,
            chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
-           provenance: Mapping[str, Any] | None = None, **model_kwargs: Any) -> xr.DataTree:
+           provenance: Mapping[str, Any] | None = None, adaptation: str = "diag", **model_kwargs: Any) -> xr.DataTree:
     """Sample the posterior of a campaign.
 
     Parameters
@@ -478,6 +478,9 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
         and the check in ``diagnostics.json`` (:mod:`.predictive`).
     provenance : mapping, optional
         Recorded in every file (command, versions, seed).
+    adaptation : {"diag", "low_rank"}
+        nutpie's mass-matrix adaptation: diagonal, or diagonal plus a low-rank part learned
+        from the draws' gradients (for correlations the whitening leaves).
     **model_kwargs
         Passed to :func:`build_model` (``free``, ``fixed``, ``likelihood``, ``hierarchical`` ...).
 
@@ -494,11 +497,15 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
         chain_processes = chains > 1 and n_cores > 1
     if chain_dir is None and out_dir is not None:
         chain_dir = Path(out_dir) / "chains"
-    tags = {"draws": draws, "tune": tune, "seed": seed, "sampler": sampler,
+    if adaptation not in ("diag", "low_rank"):
+        raise ValueError(f"adaptation must be 'diag' or 'low_rank', got {adaptation!r}")
+    tags = {"draws": draws, "tune": tune, "seed": seed, "sampler": sampler, "adaptation": adaptation,
             "fingerprint": fingerprint(campaign, info, model_kwargs)}
     t_start = time.perf_counter()
     kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=progressbar,
                   compute_convergence_checks=False)
+    if sampler == "nutpie" and adaptation != "diag":
+        kwargs["nuts"] = {"adaptation": adaptation}
     tree, resumed = _sample_chains(model, kwargs, chains, seed, n_cores, processes=chain_processes,
                                    chain_dir=None if chain_dir is None else Path(chain_dir), tags=tags)
     wall = time.perf_counter() - t_start

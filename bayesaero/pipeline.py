@@ -78,12 +78,13 @@ def run_fit(campaign_path_or_campaign: str | os.PathLike | Campaign, strategy: s
     ``clean`` (default) spike and clipped samples are blanked and the cleaned campaign is
     fitted (its predictions and figures too). After the fit the radar clock offset of
     every trial relative to its magnetometer is estimated
-    (:func:`~bayesaero.campaign.faults.fitted_clock_offsets`); with ``correct_clock`` the
+    (:func:`~bayesaero.fit.clock.fitted_clock_offsets`); with ``correct_clock`` the
     radar stamps of flagged trials are shifted by the estimate and the campaign is fitted
     again. ``estimates.json`` gets the report under ``"data"`` and one line per finding
     and flagged offset in ``"notes"``.
     """
-    from .campaign.faults import fitted_clock_offsets, prepare_campaign, shift_radar_clock
+    from .campaign.faults import prepare_campaign, shift_radar_clock
+    from .fit.clock import fitted_clock_offsets
     from .errors import InputError, Problem
     from .fit import fit_campaign
     from .fit.derived import figure_data

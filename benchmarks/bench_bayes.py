@@ -106,6 +106,7 @@ def main() -> None:
     ap.add_argument("--space-probe", dest="space_probe", default=None, metavar="DIR",
                     help="sample the built-in space-probe campaign into DIR (or analyse DIR if it holds a posterior)")
     ap.add_argument("--adaptation", default="diag", choices=["diag", "low_rank"], help="nutpie mass-matrix adaptation")
+    ap.add_argument("--target-accept", dest="target_accept", type=float, default=None)
     ap.add_argument("--single-process", dest="chain_processes", action="store_false",
                     help="both chains in one nutpie process (nutpie then uses one worker thread here)")
     args = ap.parse_args()
@@ -132,8 +133,8 @@ def main() -> None:
             load0 = os.getloadavg()
             t = time.perf_counter()
             sample(camp, out_dir, draws=1000, tune=1000, chains=2, sampler="nutpie", cores=2,
-                   chain_processes=args.chain_processes, adaptation=args.adaptation)
-            res["adaptation"] = args.adaptation
+                   chain_processes=args.chain_processes, adaptation=args.adaptation, target_accept=args.target_accept)
+            res["adaptation"], res["target_accept"] = args.adaptation, args.target_accept
             res["full_posterior_wall_s"] = time.perf_counter() - t
             res["chain_processes"] = args.chain_processes
             res["load_average_before"] = list(load0)

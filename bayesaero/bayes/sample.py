@@ -312,7 +312,7 @@ def _as_tree(res) -> xr.DataTree:
 _FORKED: dict[str, Any] = {}
 
 #: Settings a chain checkpoint must share with the run that reuses it.
-CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "adaptation", "fingerprint")
+CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "adaptation", "target_accept", "fingerprint")
 
 
 def chain_path(chain_dir: str | Path, chain: int) -> Path:
@@ -449,7 +449,8 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
            seed: int = 0, sampler: str = "nutpie", init: str | Path | Mapping[str, Any] | None = None,
            cores: int | None = None, progressbar: bool = False, prior_draws: int = 500,
            chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
-           provenance: Mapping[str, Any] | None = None, adaptation: str = "diag", **model_kwargs: Any) -> xr.DataTree:
+           provenance: Mapping[str, Any] | None = None, adaptation: str = "diag", target_accept: float | None = None,
+           **model_kwargs: Any) -> xr.DataTree:
     """Sample the posterior of a campaign.
 
     Parameters
@@ -481,6 +482,9 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
     adaptation : {"diag", "low_rank"}
         nutpie's mass-matrix adaptation: diagonal, or diagonal plus a low-rank part learned
         from the draws' gradients (for correlations the whitening leaves).
+    target_accept : float, optional
+        NUTS target acceptance (default the sampler's, 0.8); higher means smaller steps
+        and fewer divergences.
     **model_kwargs
         Passed to :func:`build_model` (``free``, ``fixed``, ``likelihood``, ``hierarchical`` ...).
 
@@ -500,12 +504,15 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
     if adaptation not in ("diag", "low_rank"):
         raise ValueError(f"adaptation must be 'diag' or 'low_rank', got {adaptation!r}")
     tags = {"draws": draws, "tune": tune, "seed": seed, "sampler": sampler, "adaptation": adaptation,
+            "target_accept": target_accept,
             "fingerprint": fingerprint(campaign, info, model_kwargs)}
     t_start = time.perf_counter()
     kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=progressbar,
                   compute_convergence_checks=False)
-    if sampler == "nutpie" and adaptation != "diag":
-        kwargs["nuts"] = {"adaptation": adaptation}
+    nuts = ({"adaptation": adaptation} if sampler == "nutpie" and adaptation != "diag" else {}) | (
+        {"target_accept": float(target_accept)} if target_accept is not None else {})
+    if nuts:
+        kwargs["nuts"] = nuts
     tree, resumed = _sample_chains(model, kwargs, chains, seed, n_cores, processes=chain_processes,
                                    chain_dir=None if chain_dir is None else Path(chain_dir), tags=tags)
     wall = time.perf_counter() - t_start

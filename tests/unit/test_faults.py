@@ -20,7 +20,6 @@ from bayesaero.campaign.faults import (
     estimate_clock_offset,
     find_clipping,
     find_spikes,
-    fitted_clock_offsets,
     nan_runs,
     prepare_campaign,
     runs,
@@ -29,6 +28,7 @@ from bayesaero.campaign.faults import (
     time_gaps,
 )
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+from bayesaero.fit.clock import fitted_clock_offsets
 from tests.campaign_factory import with_mag, with_radar
 
 

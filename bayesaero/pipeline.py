@@ -233,7 +233,6 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
     """
     import json
 
-    from .bayes.posterior import identifiability
     from .bayes.predictive import predictive_check
     from .bayes.sample import sample
     from .provenance import provenance
@@ -266,8 +265,8 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
         from .bayes.priors import FlightEnvelope, envelopes
         from .report.posterior import write_posterior_figures
 
-        names = json.loads((out / "posterior_identifiability.json").read_text())["names"]
-        ident = identifiability(tree, names)
+        # Computed by sample() already (the subset condition numbers are the costly part).
+        ident = json.loads((out / "posterior_identifiability.json").read_text())
         envs = {e.coefficient: e for e in envelopes(campaign.vehicle, FlightEnvelope.of_campaign(campaign))}
         check = None
         if "posterior_predictive" in tree.children:
@@ -307,6 +306,7 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
     baseline sds, sd ratios, the prior-sensitive weights) and ``prior_sensitivity.png``.
     """
     import json
+    import time
 
     from .bayes.laplace import laplace
     from .bayes.model import build_model
@@ -334,8 +334,6 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
             continue
         opts = model_options(v, campaign)
         init = _start_fit(campaign, out, opts.get("free"), command)
-        import time
-
         t0 = time.perf_counter()
         if sw.method == "nuts":
             sample(campaign, vdir, draws=sw.draws, tune=sw.tune, chains=sw.chains, seed=sw.seed, init=init,

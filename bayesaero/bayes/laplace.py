@@ -125,7 +125,10 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
     import pytensor
 
     fn = pytensor.function(model.value_vars, model.replace_rvs_by_values(keep), on_unused_input="ignore")
-    vals = [fn(*[unravel(s)[k] for k in names]) for s in samples]
+    vals = []
+    for s in samples:
+        draw = unravel(s)
+        vals.append(fn(*[draw[k] for k in names]))
     coords = {k: list(v) for k, v in model.coords.items()}
     data = {}
     for j, v in enumerate(keep):

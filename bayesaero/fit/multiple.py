@@ -215,9 +215,14 @@ class MultipleFit:
         notes: list[str] = []
         data = [single.results_[tid].data for tid in campaign.trials]
         aero = vehicle.aero
-        values = project_tabular(single, aero, free)
-        for k, v in (self.start or {}).items():
-            values[aero.parameter_names.index(k)] = float(v)
+        def with_start(base: np.ndarray) -> np.ndarray:
+            """``base`` weights with the user's ``start`` values put in."""
+            out = base.copy()
+            for k, v in (self.start or {}).items():
+                out[aero.parameter_names.index(k)] = float(v)
+            return out
+
+        values = with_start(project_tabular(single, aero, free))
         x0 = {tid: single.results_[tid].x0.copy() for tid in campaign.trials}
         for tid, table in (self.x0 or {}).items():
             for n, v in table.items():
@@ -260,9 +265,7 @@ class MultipleFit:
             # The single fits' projection may not fly every trial (a bad single fit, e.g. on
             # faulty data): start from the vehicle description instead; if that fails too,
             # the start is an input problem and the error stands.
-            values = aero.vector.copy()
-            for k, v in (self.start or {}).items():
-                values[aero.parameter_names.index(k)] = float(v)
+            values = with_start(aero.vector)
             start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
             notes.append(f"the single fits' projection does not fly {exc.trial} ({exc.reason} at t = "
                          f"{exc.time_s:.4g} s); the multiple fit started from the vehicle's nominal weights")

@@ -278,16 +278,16 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
 
 
 # ------------------------------------------------------------------ prior-sensitivity job
-def _start_fit(campaign: Campaign, out: Path, free, command: str | None) -> Path | None:
-    """The multiple fit that starts and scales a posterior, run once into ``out/fit`` (kept).
+def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder: str = "fit") -> Path | None:
+    """The multiple fit that starts and scales a posterior, run once into ``out/folder`` (kept).
 
     Returns its ``estimates.json``, or None when the fit did not converge.
     """
     import json
 
-    path = out / "fit" / "estimates.json"
+    path = out / folder / "estimates.json"
     if not path.is_file():
-        run_fit(campaign, "multiple", out / "fit", list(free) if free is not None and free != "all" else None,
+        run_fit(campaign, "multiple", out / folder, list(free) if free is not None and free != "all" else None,
                 plots=False, command=command)
     return path if json.loads(path.read_text()).get("converged") else None
 
@@ -298,13 +298,15 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
     """Back end of ``bayesaero sensitivity``: every variant of a sweep file, then the comparison.
 
     Each variant (:mod:`bayesaero.bayes.sweep`) is estimated by the sweep's method
-    (Laplace or NUTS) from the same least-squares start (``out_dir/fit``) and written to
+    (Laplace or NUTS) from the least-squares fit of its free weights (``out_dir/fit`` for the
+    default set, ``out_dir/fit-<hash>`` for another) and written to
     ``out_dir/variants/<name>/`` (``estimates.json``, and for NUTS the whole sampling
     output); a variant counts as finished when its ``variant.json`` exists, so an
     interrupted study keeps the finished variants and a re-run computes only the others
     (a NUTS variant also reuses its finished chains). Then ``sensitivity.json`` (shifts in
     baseline sds, sd ratios, the prior-sensitive weights) and ``prior_sensitivity.png``.
     """
+    import hashlib
     import json
     import time
 
@@ -333,7 +335,12 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
                 progress(f"{v.name}: finished before (kept)")
             continue
         opts = model_options(v, campaign)
-        init = _start_fit(campaign, out, opts.get("free"), command)
+        # One start fit per free set: a variant that samples other weights needs the fit of
+        # those weights for its start and scale (``fit`` for the default set).
+        free = opts.get("free")
+        folder = "fit" if free is None else "fit-" + hashlib.sha256(repr(free if free == "all" else sorted(free))
+                                                                   .encode()).hexdigest()[:10]
+        init = _start_fit(campaign, out, free, command, folder)
         t0 = time.perf_counter()
         if sw.method == "nuts":
             sample(campaign, vdir, draws=sw.draws, tune=sw.tune, chains=sw.chains, seed=sw.seed, init=init,

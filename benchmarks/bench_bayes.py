@@ -67,6 +67,30 @@ def analyse(camp, out_dir: Path) -> dict:
     }
 
 
+def laplace_vs_nuts(camp, out_dir: Path) -> dict:
+    """The Laplace approximation (what `bayesaero sensitivity` uses) against the converged NUTS run.
+
+    Same model, same fit start; per free weight the Laplace mean's offset in NUTS sds and
+    the ratio of the sds.
+    """
+    from bayesaero.bayes.laplace import laplace
+
+    est = json.loads((out_dir / "estimates.json").read_text())["parameters"]
+    model = build_model(camp, init=_fit_start(camp))
+    t = time.perf_counter()
+    tree = laplace(model, draws=4000, seed=1, prior_draws=0)
+    wall = time.perf_counter() - t
+    a = tree["posterior"]["aero"]
+    shift, ratio = {}, {}
+    for n in model_info(model).free:
+        d = a.sel(parameter=n).values.ravel()
+        shift[n] = round(float((d.mean() - est[n]["mean"]) / est[n]["sd"]), 4)
+        ratio[n] = round(float(d.std(ddof=1) / est[n]["sd"]), 4)
+    return {"wall_s": wall, "mean_shift_in_nuts_sd": shift, "sd_ratio": ratio,
+            "max_abs_shift": max(abs(v) for v in shift.values()),
+            "sd_ratio_range": [min(ratio.values()), max(ratio.values())]}
+
+
 def analyse_space_probe(camp, out_dir: Path) -> dict:
     """Issue 5 on the space probe: Cmq inside its envelope, unstable near Mach 1, stable at 2.5-3."""
     import xarray as xr
@@ -96,6 +120,17 @@ def analyse_space_probe(camp, out_dir: Path) -> dict:
             "stable_mach_2p5_to_3": max(cmq["M2.5"]["p_positive"], cmq["M3.0"]["p_positive"]) < 0.05}
 
 
+def _fit_start(camp) -> dict:
+    """The least-squares multiple fit's estimates.json content (the sampler's start)."""
+    import tempfile
+
+    from bayesaero.fit import fit_campaign
+
+    with tempfile.TemporaryDirectory() as d:
+        _, fit_doc, _ = fit_campaign(camp, "multiple", d, None)
+    return fit_doc
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(Path(__file__).with_name("bayes.json")))
@@ -109,8 +144,10 @@ def main() -> None:
     ap.add_argument("--target-accept", dest="target_accept", type=float, default=None)
     ap.add_argument("--single-process", dest="chain_processes", action="store_false",
                     help="both chains in one nutpie process (nutpie then uses one worker thread here)")
+    ap.add_argument("--campaign-seed", dest="campaign_seed", type=int, default=0,
+                    help="noise draw of the built-in Basic Finner campaign (0: the built-in one; others for calibration)")
     args = ap.parse_args()
-    camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
+    camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=args.campaign_seed)
     model = build_model(camp, hierarchical=True)
     info = model_info(model)
     g = model.compile_dlogp()
@@ -132,26 +169,26 @@ def main() -> None:
         if not args.analyse:
             load0 = os.getloadavg()
             t = time.perf_counter()
-            sample(camp, out_dir, draws=1000, tune=1000, chains=2, sampler="nutpie", cores=2,
+            # As `bayesaero sample` does: the multiple fit of the same free weights starts and
+            # scales the chains (its time is part of the wall time).
+            fit_doc = _fit_start(camp)
+            sample(camp, out_dir, draws=1000, tune=1000, chains=2, sampler="nutpie", cores=2, init=fit_doc,
                    chain_processes=args.chain_processes, adaptation=args.adaptation, target_accept=args.target_accept)
             res["adaptation"], res["target_accept"] = args.adaptation, args.target_accept
+            res["campaign_seed"] = args.campaign_seed
             res["full_posterior_wall_s"] = time.perf_counter() - t
             res["chain_processes"] = args.chain_processes
             res["load_average_before"] = list(load0)
             res["load_average_after"] = list(os.getloadavg())
         res.update(analyse(camp, out_dir))
+        res["laplace_vs_nuts"] = laplace_vs_nuts(camp, out_dir)
     if args.space_probe:
         from bayesaero.bayes.sample import sample
 
         sp_dir = Path(args.space_probe)
         sp = simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
         if not (sp_dir / "diagnostics.json").is_file():
-            import tempfile
-
-            from bayesaero.fit import fit_campaign
-
-            with tempfile.TemporaryDirectory() as d:
-                _, fit_doc, _ = fit_campaign(sp, "multiple", d, None)
+            fit_doc = _fit_start(sp)
             t = time.perf_counter()
             sample(sp, sp_dir, draws=1000, tune=1000, chains=2, sampler="nutpie", cores=2, init=fit_doc)
             res["space_probe_wall_s"] = time.perf_counter() - t

@@ -26,11 +26,22 @@ from bayesaero.fit import fit_campaign
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
 
+#: Issue 5's per-campaign target: the 90 % intervals hold the truth for this share of the weights.
+CAMPAIGN_TARGET = 0.85
+
+
 def _summary(Z: np.ndarray, names: list[str]) -> dict:
+    covered = np.abs(Z) < 1.645
+    per_campaign = covered.mean(1)
     return {"mean_z": dict(zip(names, Z.mean(0).round(3).tolist())),
             "rms_z": dict(zip(names, np.sqrt((Z**2).mean(0)).round(3).tolist())),
-            "coverage_90": dict(zip(names, (np.abs(Z) < 1.645).mean(0).round(3).tolist())),
-            "coverage_90_all": float((np.abs(Z) < 1.645).mean())}
+            "coverage_90": dict(zip(names, covered.mean(0).round(3).tolist())),
+            "coverage_90_all": float(covered.mean()),
+            # How often one campaign meets the target although the intervals are what they
+            # claim: the weights' errors are correlated (the drag trio misses together).
+            "campaigns_meeting_target": float((per_campaign >= CAMPAIGN_TARGET - 1e-12).mean()),
+            "campaign_target": CAMPAIGN_TARGET,
+            "covered_per_campaign_histogram": np.bincount(covered.sum(1), minlength=len(names) + 1).tolist()}
 
 
 def linear_map(plan, n_seeds: int) -> dict:
@@ -95,6 +106,9 @@ def main() -> None:
         Z = np.array([[z[s][n] for n in names] for s in z])
         res = {"plan": args.plan, "seeds": args.seeds, "wall_s": time.perf_counter() - t0, **_summary(Z, names),
                "z": {str(s): {n: round(v, 4) for n, v in row.items()} for s, row in z.items()}}
+    elif res.get("z"):  # summaries of the stored full fits, recomputed by this version
+        names = list(next(iter(res["z"].values())))
+        res.update(_summary(np.array([[row[n] for n in names] for row in res["z"].values()]), names))
     if args.linear:
         res["linear_map"] = linear_map(plan, args.linear)
     out.write_text(json.dumps(res, indent=2))

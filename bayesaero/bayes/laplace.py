@@ -141,8 +141,9 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
                                     **{k: c for k, c in coords.items() if c is not None}})
     stats = xr.Dataset({"lp": (("chain", "draw"), np.full((1, draws), -res.fun))}, coords={"chain": [0],
                                                                                           "draw": np.arange(draws)})
-    from .sample import _prior_group
+    from .sample import _prior_group, with_pooling_scales
 
+    post = with_pooling_scales(model, post, seed)
     tree = xr.DataTree.from_dict({"posterior": post, "sample_stats": stats,
                                   **({"prior": _prior_group(model, prior_draws, seed)} if prior_draws else {})})
     tree.attrs.update(method="laplace", map_logp=float(-res.fun), n_gradient=n_grad, optimizer=str(res.message),

@@ -32,11 +32,13 @@ being forced equal. The deviations live in the zero-sum subspace (the shared wei
 the models' mean, not a free copy of it, which the non-centred ``Cma0 + tau eta`` of the
 first version left on a ridge), and for Cma0 also orthogonal to the models' c.g.
 offsets (that direction is the c.g. transfer with CNa; see :func:`hierarchy_basis`).
-Their orthonormal coordinates ``c ~ N(0, tau)``, ``tau ~ Gamma(2, mean 5 % of the nominal
-weight)`` (:data:`TAU_GAMMA_SHAPE`) when centred, ``HalfNormal(5 %)`` when non-centred, are sampled centred inside the whitened vector when the data fix them well
-below the pooling scale (Laplace sd < ``CENTRED_MAX_RATIO`` x prior scale: there the
-non-centred form has its funnel), else non-centred (``c = tau eta``, short flights, one
-trial per model).
+Their k orthonormal coordinates are ``c ~ N(0, tau^2 I)`` with a learned pooling scale,
+``tau^2 ~ InverseGamma(nu/2, nu s^2/2)`` (:data:`POOLING_NU`, ``s`` =
+:data:`TAU_RELATIVE` x |nominal weight|). The sampler never sees tau: integrated out,
+``c`` is multivariate Student-t (nu, scale s), so there is no funnel between the
+contrasts and their scale, and tau is drawn afterwards from its exact conditional
+``tau^2 | c ~ InverseGamma((nu + k)/2, (nu s^2 + |c|^2)/2)`` (:func:`pooling_scale_draws`):
+the same joint posterior, without the neck that gave the centred form its divergences.
 """
 
 from __future__ import annotations
@@ -56,26 +58,25 @@ from ..engine import RK4, solve
 from .op import SIGMA_COLUMNS, CampaignLogLik, TrialData, build_trial_data
 from .priors import AeroPrior, Envelope, FlightEnvelope, StatePrior, aero_prior, envelopes, x0_prior
 
+#: Revision of the model's formulas, part of every chain checkpoint's fingerprint: raise it
+#: when a change of this module changes the density, so that no chain of the old model is
+#: resumed. 2: the pooling scale integrated out (Student-t deviations).
+MODEL_REVISION = 2
+
 #: Coefficient weights that get per-model deviations in the hierarchy.
 HIERARCHICAL_PARAMETERS: tuple[str, ...] = ("Cma0", "Cmq0")
 
 #: Prior mean of each pooling sd, relative to the nominal weight.
 TAU_RELATIVE = 0.05
 
-#: Shape of the Gamma prior of each pooling sd (mean ``TAU_RELATIVE`` x |nominal|). A
-#: shape of 2 is the zero-avoiding prior of Chung et al. (2013) for few groups: its density
-#: vanishes linearly at tau = 0, so the posterior cannot fall into the neck of the funnel
-#: (tau far below the data's resolution of the contrasts, the contrasts forced to follow).
-#: The HalfNormal of the first version put its mode there, and every run with centred
-#: contrasts had 6 % divergent transitions (none without the hierarchy; 0.5 % with this
-#: prior). Used for centred contrasts only: the non-centred form (contrasts the data hardly
-#: resolve) has no such neck and keeps ``HalfNormal(TAU_RELATIVE x |nominal|)``, which
-#: pools towards equal models when the data cannot tell them apart.
-TAU_GAMMA_SHAPE = 2.0
-
-#: Largest ratio (Laplace sd of a parameter's deviation contrasts) / (pooling prior scale)
-#: for which they are sampled centred.
-CENTRED_MAX_RATIO = 0.5
+#: Degrees of freedom of the pooling scale's scaled inverse-chi^2 prior,
+#: ``tau^2 ~ InverseGamma(nu/2, nu s^2/2)`` (median tau 1.09 s). Its density vanishes
+#: faster than any power at tau = 0 (zero-avoiding, as few groups need: Chung et al.
+#: 2013) and it is conjugate, so tau can be integrated out of the sampled density (the
+#: contrasts become Student-t with ``nu`` degrees of freedom). Sampled jointly, the
+#: centred (c, tau) pair had 0.45 % divergent transitions on the built-in Basic Finner
+#: campaign, eight of nine at tau below its 5 % quantile: the funnel's neck.
+POOLING_NU = 4.0
 
 
 @dataclass
@@ -101,6 +102,10 @@ class ModelInfo:
     envelopes : list of Envelope
     hierarchy : dict
         Parameter -> model index per trial (empty without hierarchy).
+    hierarchy_basis : dict
+        Parameter -> orthonormal basis (n_model, k) of its deviations.
+    tau_scale : dict
+        Parameter -> scale ``s`` of its pooling prior (:data:`POOLING_NU`).
     start_source : str
     """
 
@@ -124,7 +129,6 @@ class ModelInfo:
     likelihood: str = "normal"
     hierarchy_basis: dict[str, np.ndarray] = field(default_factory=dict)
     tau_scale: dict[str, float] = field(default_factory=dict)
-    centred: dict[str, bool] = field(default_factory=dict)
     launch_direction: np.ndarray | None = None
     nominal_sigma: np.ndarray | None = None
 
@@ -193,6 +197,32 @@ def hierarchy_basis(models: Sequence, parameter: str, vehicle, shared: np.ndarra
     U, sv, _ = np.linalg.svd(A, full_matrices=True)
     rank = int(np.sum(sv > 1e-9 * max(sv.max(), 1e-300)))
     return U[:, rank:]
+
+
+def pooling_logp(c: Any, scale: float, k: int, xp: Any = np) -> Any:
+    """Log density of k deviation coordinates ``c`` (..., k) with the pooling scale integrated out.
+
+    ``c | tau ~ N(0, tau^2 I)``, ``tau^2 ~ InverseGamma(nu/2, nu s^2/2)`` give the
+    multivariate Student-t (``nu`` = :data:`POOLING_NU`, location 0, scale ``s``, units
+    of the weight). ``xp`` is numpy or pytensor.tensor.
+    """
+    nu = POOLING_NU
+    const = (math.lgamma((nu + k) / 2.0) - math.lgamma(nu / 2.0)
+             - 0.5 * k * math.log(nu * math.pi * scale**2))
+    return const - 0.5 * (nu + k) * xp.log1p((c**2).sum(axis=-1) / (nu * scale**2))
+
+
+def pooling_scale_draws(c: np.ndarray, scale: float, rng: np.random.Generator) -> np.ndarray:
+    """Draws of the pooling scale tau (units of the weight), one per row of ``c`` (..., k).
+
+    Its exact conditional, ``tau^2 | c ~ InverseGamma((nu + k)/2, (nu s^2 + |c|^2)/2)``:
+    paired with posterior draws of ``c`` these are draws of the joint posterior; with
+    ``c`` absent (k = 0 rows, the prior) use ``c`` of zeros and ``nu`` alone.
+    """
+    c = np.asarray(c, float)
+    shape_ = 0.5 * (POOLING_NU + c.shape[-1])
+    rate = 0.5 * (POOLING_NU * scale**2 + (c**2).sum(axis=-1))
+    return np.sqrt(rate / rng.gamma(shape_, 1.0, size=rate.shape))
 
 
 def model_info(model: pm.Model) -> ModelInfo:
@@ -407,7 +437,7 @@ def build_model(
     # Cholesky factor L maps z ~ "N(0, I)" to (weights, x0): strongly correlated initial
     # states (alpha0 with q0, ...) become nearly independent for NUTS.
     # Hierarchy: per-model deviation coordinates (zero-sum, see hierarchy_basis), in the
-    # Laplace covariance with their pooling prior scale; centred or not decided below.
+    # Laplace covariance with their pooling prior scale, sampled inside the whitened vector.
     models = list(dict.fromkeys(t.model.name for t in trial_list))
     model_objs = [next(t.model for t in trial_list if t.model.name == mn) for mn in models]
     model_names = tuple(models)
@@ -433,7 +463,6 @@ def build_model(
             for k in range(B.shape[1]):
                 extra.append((free.index(n), B[m_idx, k]))
                 extra_sd.append(tau_scale[n])
-    n_e = len(extra)
     cov = laplace_covariance(trials, aero, values, x0, nominal_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
                              extra, extra_sd)
     if est is not None:
@@ -446,20 +475,7 @@ def build_model(
         d = np.sqrt(np.diag(cov))
         cov = cov / np.outer(d, d) * np.outer(sd_fit, sd_fit)
     n_f = free_idx.size
-    # Centred where the data fix the contrasts well below the pooling scale; non-centred
-    # (c = tau eta, eta ~ N(0, 1) outside the whitened vector) where they hardly inform them
-    # (short flights, one trial per model), which is where the centred form has its funnel.
-    centred, keep, k0 = {}, list(range(n_f)), n_f
-    for n, B in bases.items():
-        k = B.shape[1]
-        ratio = float(np.max(np.sqrt(np.diag(cov)[k0:k0 + k]))) / tau_scale[n]
-        centred[n] = bool(ratio < CENTRED_MAX_RATIO)
-        if centred[n]:
-            keep.extend(range(k0, k0 + k))
-        k0 += k
-    keep.extend(range(n_f + n_e, cov.shape[0]))
-    n_c = len(keep) - n_f - x0.size
-    cov = cov[np.ix_(keep, keep)]
+    n_c = len(extra)  # deviation coordinates, between the weights and the x0 in z
     L = np.linalg.cholesky(cov + 1e-12 * np.diag(np.diag(cov)))
     center = np.concatenate([values[free_idx], np.zeros(n_c), x0.ravel()])
     scale = np.sqrt(np.diag(cov))
@@ -490,16 +506,10 @@ def build_model(
         for n, idx in hier.items():
             j = names.index(n)
             B = bases[n]
-            if centred[n]:
-                tau = pm.Gamma(f"tau_{n}", alpha=TAU_GAMMA_SHAPE, beta=TAU_GAMMA_SHAPE / tau_scale[n])
-            else:
-                tau = pm.HalfNormal(f"tau_{n}", sigma=tau_scale[n])
-            if centred[n]:
-                c = phys[k0:k0 + B.shape[1]]
-                k0 += B.shape[1]
-                pm.Potential(f"hierarchy_{n}", pm.logp(pm.Normal.dist(0.0, tau), c).sum())
-            else:
-                c = tau * pm.Normal(f"eta_{n}", 0.0, 1.0, dims=f"contrast_{n}")
+            k = B.shape[1]
+            c = phys[k0:k0 + k]
+            k0 += k
+            pm.Potential(f"hierarchy_{n}", pooling_logp(c, tau_scale[n], k, pt))
             dev = pm.Deterministic(f"dev_{n}", pt.dot(pt.as_tensor(B), c), dims="model")
             per_trial = pt.inc_subtensor(per_trial[:, j], dev[np.array(idx)])
 
@@ -525,6 +535,6 @@ def build_model(
         parameter_names=names, free=free, fixed={n: float(values[j]) for j, n in enumerate(names) if n not in free},
         trial_ids=tids, center_aero=values[free_idx].copy(), scale_aero=scale_a, center_x0=x0, scale_x0=scale_x,
         aero_prior=prior, x0_priors=xps, trials=trials, op=op, sigma=None if estimate_noise else nominal_sigma,
-        envelopes=envs, hierarchy=hier, hierarchy_basis=bases, tau_scale=tau_scale, centred=centred, launch_direction=gun,
+        envelopes=envs, hierarchy=hier, hierarchy_basis=bases, tau_scale=tau_scale, launch_direction=gun,
         nominal_sigma=nominal_sigma, model_names=model_names, start_source=source, likelihood=likelihood)
     return model

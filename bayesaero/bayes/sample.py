@@ -30,7 +30,7 @@ import xarray as xr
 
 from ..dynamics import INITIAL_STATE_NAMES
 from ..tomlfile import write_atomic
-from .model import TAU_GAMMA_SHAPE, build_model, model_info
+from .model import build_model, model_info, pooling_logp, pooling_scale_draws
 
 
 def hdi(x: np.ndarray, prob: float = 0.9) -> tuple[float, float]:
@@ -107,11 +107,28 @@ def _prior_group(model, n: int, seed: int) -> xr.Dataset:
     free_idx = [info.parameter_names.index(p) for p in info.free]
     full[:, free_idx] = info.aero_prior.draw(n, rng)
     x0 = np.stack([p.mean + p.sd * rng.standard_normal((n, 9)) for p in info.x0_priors], axis=1)
+    taus = {f"tau_{p}": (("chain", "draw"), pooling_scale_draws(np.zeros((1, n, 0)), info.tau_scale[p], rng))
+            for p in info.hierarchy}
     return xr.Dataset({
         "aero": (("chain", "draw", "parameter"), full[None]),
         "x0": (("chain", "draw", "trial", "state"), x0[None]),
+        **taus,
     }, coords={"chain": [0], "draw": np.arange(n), "parameter": list(info.parameter_names),
                "trial": list(info.trial_ids), "state": list(INITIAL_STATE_NAMES)})
+
+
+def with_pooling_scales(model, post: xr.Dataset, seed: int) -> xr.Dataset:
+    """``post`` with ``tau_<p>`` (chain, draw) for every pooled weight p.
+
+    The model integrates each pooling scale out; one draw of its exact conditional given
+    that draw's deviations (:func:`.model.pooling_scale_draws`) makes the pairs draws of the
+    joint posterior. Seeded by ``seed``: the same posterior gives the same taus.
+    """
+    info = model_info(model)
+    rng = np.random.default_rng([seed, 0x7a0])
+    add = {f"tau_{n}": (("chain", "draw"), pooling_scale_draws(post[f"dev_{n}"].values @ B, info.tau_scale[n], rng))
+           for n, B in info.hierarchy_basis.items()}
+    return post.assign(add) if add else post
 
 
 def envelope_pressures(model, post: xr.Dataset, *, press_threshold: float = 0.05) -> dict[str, Any]:
@@ -158,8 +175,8 @@ def log_prior_terms(model, post: xr.Dataset) -> xr.Dataset:
     """Log prior density of every prior term at every draw, dims (chain, draw[, ...]).
 
     The ``log_prior`` group: ``aero`` (Gaussian prior of the free weights), ``x0`` and
-    ``launch_direction`` per trial, ``tau_<p>`` and ``hierarchy_<p>`` (pooling scale and
-    per-model deviation coordinates, or their standardized ``eta`` when non-centred), ``envelope_<coefficient>`` (the smooth envelope
+    ``launch_direction`` per trial, ``hierarchy_<p>`` (the per-model deviation coordinates,
+    their pooling scale integrated out as in the model), ``envelope_<coefficient>`` (the smooth envelope
     constraint, unnormalized like the model's potential), ``sigma_radar`` /
     ``sigma_magnetometer`` per trial when the noise is estimated. Evaluated from the
     physical draws with the model's own formulas.
@@ -186,18 +203,8 @@ def log_prior_terms(model, post: xr.Dataset) -> xr.Dataset:
     out["launch_direction"] = (dims + ("trial",), _normal_logpdf(gam, gun[:, 0], LAUNCH_DIRECTION_SD)
                                + _normal_logpdf(chi, gun[:, 1], LAUNCH_DIRECTION_SD))
     for n, B in info.hierarchy_basis.items():
-        tau = post[f"tau_{n}"].values
         c = post[f"dev_{n}"].values @ B
-        s_tau = info.tau_scale[n]
-        if info.centred.get(n, True):  # Gamma(TAU_GAMMA_SHAPE, mean s_tau), see model.py
-            k_g, rate = TAU_GAMMA_SHAPE, TAU_GAMMA_SHAPE / s_tau
-            out[f"tau_{n}"] = (dims, k_g * math.log(rate) + (k_g - 1.0) * np.log(tau) - rate * tau - math.lgamma(k_g))
-        else:  # HalfNormal(s_tau)
-            out[f"tau_{n}"] = (dims, _normal_logpdf(tau, 0.0, s_tau) + math.log(2.0))
-        if info.centred.get(n, True):
-            out[f"hierarchy_{n}"] = (dims, _normal_logpdf(c, 0.0, tau[..., None]).sum(-1))
-        else:  # non-centred: the sampled eta = c / tau is standard normal
-            out[f"hierarchy_{n}"] = (dims, _normal_logpdf(c / tau[..., None], 0.0, 1.0).sum(-1))
+        out[f"hierarchy_{n}"] = (dims, pooling_logp(c, info.tau_scale[n], B.shape[1]))
     for e in info.envelopes:
         C = a @ e.design.T
         out[f"envelope_{e.coefficient}"] = (dims, (_log_sigmoid((C - e.lower) / e.softness)
@@ -516,8 +523,8 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
     tree, resumed = _sample_chains(model, kwargs, chains, seed, n_cores, processes=chain_processes,
                                    chain_dir=None if chain_dir is None else Path(chain_dir), tags=tags)
     wall = time.perf_counter() - t_start
-    post = tree["posterior"].to_dataset()
     groups = {name: tree[name].to_dataset() for name in tree.children}
+    post = groups["posterior"] = with_pooling_scales(model, groups["posterior"], seed)
     groups["log_likelihood"] = xr.Dataset({"loglik": pointwise_loglik(model, post)})
     groups["observed_data"] = _observed(model)
     groups["prior"] = _prior_group(model, prior_draws, seed)
@@ -565,15 +572,27 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
 
 
 def fingerprint(campaign, info, model_kwargs: Mapping[str, Any]) -> str:
-    """Short hash of what a chain depends on besides the sampler settings (data and model)."""
+    """Short hash of what a chain depends on besides the sampler settings (data and model).
+
+    The data, the start and whitening, and the model's content: the priors as built (so
+    an edited prior file does not reuse chains of the old one), the hierarchy, the
+    envelopes, the noise, and :data:`.model.MODEL_REVISION` for changes of the formulas.
+    """
     import hashlib
 
+    from .model import MODEL_REVISION
+
     h = hashlib.sha256()
-    h.update(repr((campaign.name, info.parameter_names, info.free, info.trial_ids, info.likelihood,
-                   sorted((k, repr(v)) for k, v in model_kwargs.items()))).encode())
+    h.update(repr((MODEL_REVISION, campaign.name, info.parameter_names, info.free, info.trial_ids, info.likelihood,
+                   info.fixed, sorted(info.tau_scale.items()), sorted((k, repr(v)) for k, v in model_kwargs.items()))
+                  ).encode())
+    arrays = [info.center_aero, info.center_x0, info.scale_aero, info.scale_x0, info.aero_prior.mean,
+              info.aero_prior.cov, info.nominal_sigma if info.nominal_sigma is not None else np.zeros(0)]
+    arrays += [a for p in info.x0_priors for a in (p.mean, p.sd)]
+    arrays += list(info.hierarchy_basis.values())
+    arrays += [a for e in info.envelopes for a in (e.design, e.lower, e.upper)]
     for td in info.trials:
-        h.update(np.ascontiguousarray(td.radar).tobytes())
-        h.update(np.ascontiguousarray(td.magnetometer).tobytes())
-    h.update(np.ascontiguousarray(info.center_aero).tobytes())
-    h.update(np.ascontiguousarray(info.center_x0).tobytes())
+        arrays += [td.radar, td.magnetometer]
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
     return h.hexdigest()[:16]

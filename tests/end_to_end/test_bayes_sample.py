@@ -77,8 +77,8 @@ def test_hierarchy_deviations_reported(run):
     assert h["tau"]["mean"] > 0
     assert "tau_Cmq0" in diag["rhat"] and "dev_Cmq0[B2]" in diag["ess_bulk"]
     assert diag["envelope_pressure"] == {}  # the Basic Finner description has no envelope
-    # Short flights, one trial per model: the contrast is weakly informed, so it is sampled
-    # non-centred; the shared weights mix well, the pooling scale (one contrast) slowly.
+    # Short flights, one trial per model: the contrast is weakly informed; the shared
+    # weights mix well, the pooling scale (drawn from its conditional) follows the contrast.
     assert diag["max_rhat"] < 1.05
     assert min(diag["ess_bulk"][f"aero[{n}]"] for n in FREE) > 100 and diag["ess_bulk"]["tau_Cmq0"] > 20
 
@@ -88,7 +88,9 @@ def test_log_prior_matches_the_model_density(run):
 
     camp, _, tree = run
     lp = tree["log_prior"].to_dataset()
-    assert {"aero", "x0", "launch_direction", "tau_Cmq0", "hierarchy_Cmq0"} <= set(lp.data_vars)
+    # The pooling scale is integrated out of the density (hierarchy_Cmq0 is its marginal).
+    assert {"aero", "x0", "launch_direction", "hierarchy_Cmq0"} <= set(lp.data_vars) and "tau_Cmq0" not in lp
+    assert "tau_Cmq0" in tree["prior"] and float(tree["prior"]["tau_Cmq0"].min()) > 0
     assert lp["x0"].dims == ("chain", "draw", "trial")
     total = sum(lp[v].sum([d for d in lp[v].dims if d not in ("chain", "draw")]) for v in lp.data_vars)
     total = total + tree["log_likelihood"]["loglik"].sum("trial")

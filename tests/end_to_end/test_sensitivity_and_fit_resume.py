@@ -29,6 +29,9 @@ prior_width_scale = 10.0
 name = "tight-cmq"
 parameters = ["CD0", "Cma0", "Cmq0"]
 priors = "tight.toml"
+[[variant]]
+name = "no-cd0"
+parameters = ["Cma0", "Cmq0"]
 """
 
 # A prior on Cmq far narrower than the data's information (sd 1 per rad vs a posterior
@@ -83,7 +86,10 @@ def test_interrupted_study_keeps_finished_variants_and_resumes(campaign, monkeyp
     assert "resuming" in err and "baseline: finished before (kept)" in err
     assert (out / "variants" / "baseline" / "estimates.json").stat().st_mtime_ns == mtime
     summary = json.loads((out / "sensitivity.json").read_text())
-    assert summary["variants"] == ["baseline", "wide", "tight-cmq"]
+    assert summary["variants"] == ["baseline", "wide", "tight-cmq", "no-cd0"]
+    # One start fit per free set, each fitting exactly that set.
+    fits = {tuple(sorted(json.loads((d / "estimates.json").read_text())["parameters"])) for d in out.glob("fit-*")}
+    assert fits == {("CD0", "Cma0", "Cmq0"), ("Cma0", "Cmq0")}
     assert "Cmq0" in summary["prior_sensitive"]
     assert abs(summary["shift_sd"]["tight-cmq"]["Cmq0"]) > 1.0
     assert all(abs(v) < 0.5 for v in summary["shift_sd"]["wide"].values())

@@ -66,7 +66,7 @@ MODEL_REVISION = 2
 #: Coefficient weights that get per-model deviations in the hierarchy.
 HIERARCHICAL_PARAMETERS: tuple[str, ...] = ("Cma0", "Cmq0")
 
-#: Prior mean of each pooling sd, relative to the nominal weight.
+#: Scale s of each pooling sd's prior (:data:`POOLING_NU`), relative to the nominal weight.
 TAU_RELATIVE = 0.05
 
 #: Degrees of freedom of the pooling scale's scaled inverse-chi^2 prior,

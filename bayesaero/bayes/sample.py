@@ -124,7 +124,10 @@ def with_pooling_scales(model, post: xr.Dataset, seed: int) -> xr.Dataset:
     that draw's deviations (:func:`.model.pooling_scale_draws`) makes the pairs draws of the
     joint posterior. Seeded by ``seed``: the same posterior gives the same taus.
     """
-    info = model_info(model)
+    try:
+        info = model_info(model)
+    except KeyError:  # a model not built by build_model (Laplace of any PyMC model) pools nothing
+        return post
     rng = np.random.default_rng([seed, 0x7a0])
     add = {f"tau_{n}": (("chain", "draw"), pooling_scale_draws(post[f"dev_{n}"].values @ B, info.tau_scale[n], rng))
            for n, B in info.hierarchy_basis.items()}

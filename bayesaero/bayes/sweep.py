@@ -213,8 +213,20 @@ def model_options(variant: Variant, campaign) -> dict[str, Any]:
     return opts
 
 
+def _quantities(est: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """Sampled weights, then per pooled weight its pooling scale and per-model values."""
+    out = {n: e for n, e in est["parameters"].items() if not e.get("fixed")}
+    for n, h in (est.get("hierarchy") or {}).items():
+        out[f"tau_{n}"] = h["tau"]
+        out.update({f"{n}[{m}]": e for m, e in h["per_model"].items()})
+    return out
+
+
 def compare(estimates: Mapping[str, Mapping[str, Any]], baseline: str) -> dict[str, Any]:
     """Shifts of every sampled weight between variants, in baseline posterior sds.
+
+    Besides the weights, the hierarchy's pooling scales (``tau_<p>``) and per-model
+    values (``<p>[<model>]``) are compared, where the baseline has them.
 
     Parameters
     ----------
@@ -227,11 +239,11 @@ def compare(estimates: Mapping[str, Mapping[str, Any]], baseline: str) -> dict[s
         ``{"baseline", "parameters", "variants", "shift_sd": {variant: {weight}}, "sd_ratio":
         {...}, "prior_sensitive": [weights], "limits": {...}}``.
     """
-    base = estimates[baseline]["parameters"]
-    names = [n for n, e in base.items() if not e.get("fixed") and e.get("sd")]
+    base = _quantities(estimates[baseline])
+    names = [n for n, e in base.items() if e.get("sd")]
     shift, ratio = {}, {}
     for v, est in estimates.items():
-        p = est["parameters"]
+        p = _quantities(est)
         shift[v] = {n: (p[n]["mean"] - base[n]["mean"]) / base[n]["sd"] for n in names if n in p}
         ratio[v] = {n: (p[n]["sd"] / base[n]["sd"]) if p[n].get("sd") else None for n in names if n in p}
     sensitive = sorted({n for v in estimates for n in names

@@ -59,6 +59,14 @@ def test_posterior_identifiability(run):
     ident = identifiability(tree, FREE)
     # Three weights the data constrain far beyond the weakly informative priors.
     assert all(c > 0.9 for c in ident["contraction"].values())
+    # Power-scaling: raising the prior to a power moves CD0 and Cma0 (weakly informative
+    # priors) by nothing. Cmq0 has the CFD prior, which on 0.08 s flights still narrows
+    # the posterior (prior and likelihood sensitive alike, ArviZ's "potential conflict"),
+    # but the prior mean sits where the data put Cmq0: it narrows, it does not pull.
+    ps = ident["power_scaling"]
+    assert ps["diagnosis"] == {"CD0": "likelihood-dominated", "Cma0": "likelihood-dominated",
+                               "Cmq0": "potential prior-data conflict"}
+    assert all(abs(v) < 0.5 for v in ps["prior_offset_sd"].values())
     assert ident["prior_dominated"] == []
     assert ident["condition_numbers"][2]["worst"][0] >= ident["condition_numbers"][2]["best"][0] >= 1.0
 

@@ -226,7 +226,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
     out = _out_dir(args.out, args.force)
-    for line in run_demo(out, seed=args.seed, command=_command(args)):
+    for line in run_demo(out, seed=args.seed, command=_command(args), draws=args.draws, tune=args.tune):
         print(line)
     return 0
 
@@ -436,9 +436,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sensitivity)
 
     p = sub.add_parser("demo", help="the main job on the built-in Basic Finner campaign",
-                       description="Simulate the built-in Basic Finner campaign, predict it and write plots.")
+                       description="Simulate the built-in Basic Finner campaign, predict it, write plots, "
+                                   "analyse its identifiability, fit it and sample its posterior.")
     p.add_argument("--out", default="reports/demo", type=out_folder, help="report folder (default reports/demo)")
     p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--draws", type=positive_int, default=1000, help="posterior draws per chain (default 1000)")
+    p.add_argument("--tune", type=positive_int, default=1000, help="tuning steps per chain (default 1000)")
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
     p.set_defaults(func=cmd_demo)
     return parser

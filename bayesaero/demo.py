@@ -5,7 +5,9 @@ simulated with noise (campaign folder ``<out>/campaign``), checked, predicted fr
 true coefficients and initial states (``<out>/prediction``), drawn like thesis figures
 4.13-4.24 (``<out>/*.png``, ``index.html``, ``summary.json``), analysed for a posteriori
 identifiability of the aerodynamic weights (``<out>/identifiability``) and fitted by the
-multiple fit from automatic first guesses (``<out>/fit``: ``estimates.json``, residuals).
+multiple fit from automatic first guesses (``<out>/fit``: ``estimates.json``, residuals),
+then the Bayesian multiple fit started from it (``<out>/posterior``: ``bayesaero sample``'s
+files, 2 chains of ``draws`` after ``tune``, 100 posterior predictive flights).
 ``<out>/provenance.json`` records the command, the package versions and the seed
 (:mod:`bayesaero.provenance`); so do the campaign, ``identifiability.json`` and
 ``estimates.json``.
@@ -13,21 +15,24 @@ multiple fit from automatic first guesses (``<out>/fit``: ``estimates.json``, re
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Iterator
 
 from .campaign import load_campaign, write_campaign
-from .pipeline import run_fit, run_identifiability
+from .pipeline import run_fit, run_identifiability, run_sample
 from .predict import predict, predicted_campaign, truth_states
 from .provenance import write_provenance
 from .simulate import builtin_plan_path, simulate_to
 
 
-def run_demo(out: str | Path, seed: int = 0, command: str | None = None) -> Iterator[str]:
+def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draws: int = 1000,
+             tune: int = 1000) -> Iterator[str]:
     """Run the demo into ``out``; yields progress lines.
 
     ``command`` (default ``"bayesaero demo --seed SEED"``) is recorded with the seed in
-    every result's provenance.
+    every result's provenance. ``draws``, ``tune``: NUTS draws and tuning steps per chain
+    of the posterior (the defaults take about 350 s on 2 cores).
     """
     from .report import write_flight_report
 
@@ -52,3 +57,14 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None) -> Iter
                  if p.get("sd")), default=float("nan"))
     yield (f"multiple fit {'converged' if doc['converged'] else 'NOT converged'} in {doc['iterations']} iterations; "
            f"largest |estimate - truth| = {worst:.2f} sd -> {out / 'fit' / 'estimates.json'}")
+    yield f"sampling the posterior: 2 chains x {draws} draws after {tune} tuning steps ..."
+    diag = run_sample(campaign, out / "posterior", draws=draws, tune=tune, chains=2, seed=seed,
+                      init=out / "fit" / "estimates.json", predictive=100, command=command)
+    post = json.loads((out / "posterior" / "estimates.json").read_text())
+    free = {n: p for n, p in post["parameters"].items() if not p.get("fixed")}
+    covered = sum(p["hdi_90"][0] <= campaign.truth.values[n] <= p["hdi_90"][1] for n, p in free.items())
+    cna = ", ".join(f"{e['mean']:.2f} +/- {e['sd']:.2f} at Mach {e['mach']:g}" for e in post["CNa"].values())
+    yield (f"posterior {'converged' if diag['converged'] else 'NOT converged: ' + '; '.join(diag['problems'])} "
+           f"(R-hat <= {diag['max_rhat']:.3f}, {100 * diag['divergence_fraction']:.2f} % divergent); "
+           f"90 % intervals hold the truth for {covered} of {len(free)} weights; CNa {cna} "
+           f"-> {out / 'posterior'}")

@@ -227,7 +227,8 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
        in ``out_dir/chains`` and reused by a re-run with the same settings.
     3. ``posterior.nc``, ``estimates.json``, ``diagnostics.json``,
        ``posterior_identifiability.json`` and, with ``plots``, the figures in
-       ``out_dir/figures`` (correlation, contraction, Cmq bands, predictive bands).
+       ``out_dir/figures`` (correlation, contraction, Cmq bands, predictive bands) and
+       ``out_dir/report.html``, the page to hand on (:func:`bayesaero.report.html.posterior_index`).
 
     Returns the diagnostics (with ``converged`` and ``problems``).
     """
@@ -272,8 +273,13 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
         if "posterior_predictive" in tree.children:
             check = predictive_check(tree["posterior_predictive"].to_dataset(), tree["observed_data"].to_dataset())
         truth = campaign.truth.vector if getattr(campaign, "truth", None) is not None else None
-        write_posterior_figures(ident, out / "figures", tree=tree, aero=campaign.vehicle.aero,
-                                envelope=envs.get("Cmq"), truth=truth, predictive=check)
+        figs = write_posterior_figures(ident, out / "figures", tree=tree, aero=campaign.vehicle.aero,
+                                       envelope=envs.get("Cmq"), truth=truth, predictive=check)
+        from .report.html import posterior_index
+        from .tomlfile import write_text_atomic
+
+        write_text_atomic(out / "report.html", posterior_index(
+            f"Posterior of campaign {campaign.name}", est, diag, ident, [f.relative_to(out).as_posix() for f in figs]))
     return diag
 
 
@@ -349,7 +355,7 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
         else:
             model = build_model(campaign, init=init, **opts)
             tree = laplace(model, draws=sw.draws, seed=sw.seed)
-            est = estimates(model, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
+            est = estimates(model, tree, aero=campaign.vehicle.aero) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
                                             "optimizer": tree.attrs["optimizer"], "provenance": prov}
             vdir.mkdir(parents=True, exist_ok=True)
             write_json(vdir / "estimates.json", est)

@@ -31,8 +31,6 @@ def _best(f, n: int = 20) -> float:
 
 def analyse(camp, out_dir: Path) -> dict:
     """Targets of the issue from a full run's files: R-hat, ESS, divergences, coverage, CNa."""
-    import xarray as xr
-
     from bayesaero.bayes.priors import coefficient_design
 
     est = json.loads((out_dir / "estimates.json").read_text())
@@ -43,16 +41,11 @@ def analyse(camp, out_dir: Path) -> dict:
     cover = {n: bool(params[n]["hdi_90"][0] <= truth[n] <= params[n]["hdi_90"][1]) for n in shared}
     ess_shared = {n: diag["ess_bulk"][f"aero[{n}]"] for n in shared}
     rhat_shared = {n: diag["rhat"][f"aero[{n}]"] for n in shared}
-    tree = xr.open_datatree(out_dir / "posterior.nc", engine="h5netcdf")
-    a = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values
     aero = camp.vehicle.aero
     cna = {}
-    for mach in sorted({round(t.launch.mach0, 3) for t in camp.trials.values()}):
-        G = coefficient_design(aero, "CD", mach, 0.0) + coefficient_design(aero, "CLa", mach, 0.0)
-        draws = a @ G[0]
-        lo, hi = np.quantile(draws, [0.05, 0.95])
-        cna[f"M{mach}"] = {"mean": float(draws.mean()), "sd": float(draws.std(ddof=1)), "eti_90": [float(lo), float(hi)],
-                           "truth": float(G[0] @ camp.truth.vector)}
+    for key, e in est["CNa"].items():  # the posterior's CNa (estimates.json), against the truth
+        G = coefficient_design(aero, "CD", e["mach"], 0.0) + coefficient_design(aero, "CLa", e["mach"], 0.0)
+        cna[key] = {"mean": e["mean"], "sd": e["sd"], "hdi_90": e["hdi_90"], "truth": float(G[0] @ camp.truth.vector)}
     return {
         "max_rhat": diag["max_rhat"], "min_ess_bulk": diag["min_ess_bulk"], "min_ess_tail": diag["min_ess_tail"],
         "divergences": diag["divergences"], "divergence_fraction": diag["divergence_fraction"],

@@ -21,7 +21,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -224,8 +224,29 @@ def _summary(x: np.ndarray) -> dict[str, Any]:
     return {"estimate": m, "mean": m, "sd": s, "hdi_90": list(hdi(x, 0.9))}
 
 
-def estimates(model, tree: xr.DataTree, *, diagnostics: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """``estimates.json`` content in the layout of the least-squares fit."""
+def normal_force_slope(aero, a: np.ndarray, machs: Sequence[float]) -> dict[str, dict[str, Any]]:
+    """Posterior of CNa = CD + CLa (per rad, alpha_t = 0) at each Mach number.
+
+    ``a`` (parameter, sample): draws of all weights. CNa is what the two c.g. positions
+    determine (eq. 4.3, ``Cma(cg2) = Cma(cg1) + CNa (Xcg2 - Xcg1)/d``); keys ``"M<mach>"``.
+    """
+    from .priors import coefficient_design
+
+    out = {}
+    for m in machs:
+        G = (coefficient_design(aero, "CD", m, 0.0) + coefficient_design(aero, "CLa", m, 0.0))[0]
+        out[f"M{m:g}"] = {"mach": float(m)} | _summary(G @ a)
+    return out
+
+
+def estimates(model, tree: xr.DataTree, *, diagnostics: Mapping[str, Any] | None = None,
+              aero=None) -> dict[str, Any]:
+    """``estimates.json`` content in the layout of the least-squares fit.
+
+    With ``aero`` (the vehicle's :class:`~bayesaero.aero.AeroDescription`) also ``CNa``,
+    the normal-force slope's posterior at each launch Mach number of the campaign
+    (rounded to 0.1, :func:`normal_force_slope`).
+    """
     info = model_info(model)
     post = tree["posterior"].to_dataset()
     a = post["aero"].stack(sample=("chain", "draw")).transpose("parameter", "sample").values
@@ -258,7 +279,11 @@ def estimates(model, tree: xr.DataTree, *, diagnostics: Mapping[str, Any] | None
             "per_model": {m: _summary(a[j] + dev[k]) for k, m in enumerate(info.model_names)},
             "trials_per_model": {m: int(sum(1 for i in idx if i == k)) for k, m in enumerate(info.model_names)},
         }
-    out = {"strategy": "bayes", "parameters": params, "trials": trials, "hierarchy": hierarchy,
+    derived = {}
+    if aero is not None:
+        machs = sorted({round(tr["mach_mean"], 1) for tr in trials.values()})
+        derived["CNa"] = normal_force_slope(aero, a, machs)
+    out = {"strategy": "bayes", "parameters": params, "trials": trials, "hierarchy": hierarchy, **derived,
            "correlation": {"names": list(info.free), "matrix": np.round(corr, 6).tolist()},
            "noise": noise, "start": info.start_source, "likelihood": info.likelihood}
     if diagnostics is not None:
@@ -558,7 +583,7 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
     if check is not None:
         diag["predictive_coverage_90"] = check["coverage"]
     diag["provenance"] = prov
-    est = estimates(model, tree, diagnostics=diag)
+    est = estimates(model, tree, diagnostics=diag, aero=campaign.vehicle.aero)
     est["provenance"] = prov
     from .posterior import identifiability
 

@@ -76,3 +76,66 @@ def flight_index(title: str, summary: Mapping[str, Any]) -> str:
                      f'</figcaption><img src="{src}" alt="flight figure of trial {html.escape(tid, quote=True)}">'
                      "</figure>")
     return page(title, "\n".join(parts))
+
+
+def _interval(e: Mapping[str, Any]) -> str:
+    lo, hi = e["hdi_90"]
+    return f"[{format_value(float(lo))}, {format_value(float(hi))}]"
+
+
+def posterior_index(title: str, estimates: Mapping[str, Any], diagnostics: Mapping[str, Any],
+                    identifiability: Mapping[str, Any], figures: Sequence[str] = ()) -> str:
+    """``report.html`` of a posterior (``bayesaero sample``): what a customer is handed.
+
+    The convergence verdict first (a posterior that has not converged says so at the top),
+    then the estimated weights with their 90 % intervals, posterior contraction and
+    power-scaling verdict, CNa, the hierarchy, the data notes and the figures
+    (file names relative to the page). Inputs are the job's JSON documents.
+    """
+    ok = bool(diagnostics.get("converged"))
+    verdict = ("converged" if ok else "NOT converged: " + "; ".join(diagnostics.get("problems", [])))
+    s = diagnostics.get("settings", {})
+    parts = [f"<p><b>Posterior {html.escape(verdict)}</b>. "
+             f"{html.escape(str(s.get('chains', '')))} chains x {html.escape(str(s.get('draws', '')))} draws after "
+             f"{html.escape(str(s.get('tune', '')))} tuning steps ({html.escape(str(s.get('sampler', '')))}); "
+             f"worst R-hat {format_value(diagnostics.get('max_rhat'))}, smallest ESS bulk "
+             f"{format_value(diagnostics.get('min_ess_bulk'))}, tail {format_value(diagnostics.get('min_ess_tail'))}, "
+             f"divergent transitions {format_value(100.0 * float(diagnostics.get('divergence_fraction', 0.0)))} %. "
+             f"Started from: {html.escape(str(estimates.get('start', '')))}.</p>"]
+    for w in diagnostics.get("warnings", []):
+        parts.append(f"<p>Warning: {html.escape(str(w))}</p>")
+    con = identifiability.get("contraction", {})
+    ps = identifiability.get("power_scaling") or {}
+    params = estimates["parameters"]
+    rows = [(n, e["mean"], e["sd"], _interval(e), con.get(n), (ps.get("diagnosis") or {}).get(n))
+            for n, e in params.items() if not e.get("fixed")]
+    parts += ["<h2>Estimated weights</h2>",
+              "<p>Posterior mean, sd and 90 % highest-density interval; contraction = 1 − posterior "
+              "variance / prior variance (below 0.1: the prior decides); power-scaling verdict (ArviZ).</p>",
+              table(["weight", "mean", "sd", "90 % interval", "contraction", "power scaling"], rows)]
+    held = [(n, e["estimate"]) for n, e in params.items() if e.get("fixed")]
+    if held:
+        parts += ["<p>Held at their nominal values:</p>", table(["weight", "value"], held)]
+    if estimates.get("CNa"):
+        parts += ["<h2>Normal-force slope CNa = CD + CLa (per rad, alpha_t = 0)</h2>",
+                  table(["Mach", "mean", "sd", "90 % interval"],
+                        ((e["mach"], e["mean"], e["sd"], _interval(e)) for e in estimates["CNa"].values()))]
+    for n, h in (estimates.get("hierarchy") or {}).items():
+        parts += [f"<h2>Per-model {html.escape(n)} (partial pooling)</h2>",
+                  f"<p>Pooling scale tau: {format_value(h['tau']['mean'])} ± {format_value(h['tau']['sd'])}.</p>",
+                  table(["model", "trials", "mean", "sd", "deviation"],
+                        ((m, h["trials_per_model"].get(m), e["mean"], e["sd"], h["deviation"][m]["mean"])
+                         for m, e in h["per_model"].items()))]
+    notes = estimates.get("notes") or []
+    if notes:
+        parts += ["<h2>Data</h2>", "<ul>" + "".join(f"<li>{html.escape(str(x))}</li>" for x in notes) + "</ul>"]
+    if figures:
+        parts.append("<h2>Figures</h2>")
+        for f in figures:
+            src = html.escape(str(f), quote=True)
+            parts.append(f'<figure><img src="{src}" alt="{src}"><figcaption>{html.escape(str(f))}</figcaption></figure>')
+    prov = estimates.get("provenance") or {}
+    if prov:
+        parts.append("<p><small>" + html.escape(", ".join(f"{k}: {v}" for k, v in prov.items()
+                                                          if not isinstance(v, (dict, list)))) + "</small></p>")
+    return page(title, "\n".join(parts))

@@ -1,0 +1,29 @@
+"""``bayesaero demo`` end to end (the main job of ``make demo``), with a short posterior.
+
+The full demo samples 2 x 1000 after 1000 (about 350 s); here 2 x 40 after 40, so
+the posterior is not expected to converge: the test checks that every stage writes its
+files and says what it found, not the numbers of the benchmark (benchmarks/bayes.json).
+"""
+
+import json
+
+from bayesaero.cli import main
+
+
+def test_demo_runs_every_stage(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--draws", "40", "--tune", "40"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.startswith("multiple fit converged") for line in lines)
+    last = lines[-1]
+    assert last.startswith("posterior ") and "90 % intervals hold the truth for" in last and "CNa" in last
+    for f in ("index.html", "campaign/provenance.json", "identifiability/identifiability.json", "fit/estimates.json",
+              "posterior/posterior.nc", "posterior/estimates.json", "posterior/diagnostics.json",
+              "posterior/posterior_identifiability.json", "posterior/report.html"):
+        assert (out / f).is_file(), f
+    est = json.loads((out / "posterior" / "estimates.json").read_text())
+    assert set(est["CNa"]) == {"M1.8", "M2.6"}
+    assert est["provenance"]["command"].startswith("bayesaero demo")
+    # The posterior started from the demo's own fit (not a second one in posterior/fit).
+    assert est["start"].startswith("least-squares") and not (out / "posterior" / "fit").exists()
+    assert list((out / "posterior" / "figures").glob("predictive_*.png"))

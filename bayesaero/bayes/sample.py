@@ -17,9 +17,12 @@ run leaves no half file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -355,6 +358,34 @@ def chain_path(chain_dir: str | Path, chain: int) -> Path:
     return Path(chain_dir) / f"chain_{chain}.nc"
 
 
+@contextlib.contextmanager
+def _interrupt_guard(what: str):
+    """Make sure a Ctrl-C during the block stops the run.
+
+    Python drops an exception raised while a finalizer or weakref callback runs, and the
+    compilers under pm.sample run many (numba's type-context disposal): measured here, a
+    SIGINT that lands there was lost and the chain sampled to the end. The handler notes
+    every SIGINT; if the block then ends without a KeyboardInterrupt, one is raised, and
+    the chain that was running is not kept. Main thread only (signal handlers live there).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+
+    def handler(signum, frame):
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt(f"{what} interrupted")
+
+
 def _run_chain(model, kwargs: Mapping[str, Any], seed: int, chain: int, chain_dir: Path | None,
                tags: Mapping[str, Any]) -> dict[str, xr.Dataset]:
     """Sample one chain (seed ``seed + 7919 * chain``); write its checkpoint when asked."""
@@ -363,7 +394,7 @@ def _run_chain(model, kwargs: Mapping[str, Any], seed: int, chain: int, chain_di
     kw = dict(kwargs)
     if kw.get("nuts_sampler") == "pymc":
         kw.update(cores=1, init="adapt_diag")
-    with model:
+    with model, _interrupt_guard(f"chain {chain}"):
         tree = _as_tree(pm.sample(chains=1, random_seed=seed + 7919 * chain, **kw))
     groups = {name: tree[name].to_dataset().load() for name in tree.children}
     got = groups["posterior"].sizes.get("draw", 0)

@@ -64,6 +64,14 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
     free = {n: p for n, p in post["parameters"].items() if not p.get("fixed")}
     covered = sum(p["hdi_90"][0] <= campaign.truth.values[n] <= p["hdi_90"][1] for n, p in free.items())
     cna = ", ".join(f"{e['mean']:.2f} +/- {e['sd']:.2f} at Mach {e['mach']:g}" for e in post["CNa"].values())
+    from .report.html import flight_index
+    from .tomlfile import write_text_atomic
+
+    summary = json.loads((out / "summary.json").read_text())
+    write_text_atomic(out / "index.html", flight_index(summary["title"], summary, links=[
+        ("Bayesian multiple fit: posterior report", "posterior/report.html"),
+        ("least-squares multiple fit: estimates", "fit/estimates.json"),
+        ("identifiability", "identifiability/identifiability.json")]))
     yield (f"posterior {'converged' if diag['converged'] else 'NOT converged: ' + '; '.join(diag['problems'])} "
            f"(R-hat <= {diag['max_rhat']:.3f}, {100 * diag['divergence_fraction']:.2f} % divergent); "
            f"90 % intervals hold the truth for {covered} of {len(free)} weights; CNa {cna} "

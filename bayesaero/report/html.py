@@ -54,16 +54,20 @@ def page(title: str, body: str) -> str:
     )
 
 
-def flight_index(title: str, summary: Mapping[str, Any]) -> str:
+def flight_index(title: str, summary: Mapping[str, Any], links: Sequence[tuple[str, str]] = ()) -> str:
     """``index.html`` of a flight report: the summary table, then one figure per trial.
 
-    ``summary`` is the content of ``summary.json`` (:func:`bayesaero.report.flight.write_flight_report`).
+    ``summary`` is the content of ``summary.json`` (:func:`bayesaero.report.flight.write_flight_report`);
+    ``links``: (label, relative path) of further results, listed first (the demo's fit and posterior).
     """
     columns: Mapping[str, str] = summary["columns"]
     trials: Mapping[str, Mapping[str, Any]] = summary["trials"]
     parts = [f"<p>Campaign <b>{html.escape(str(summary.get('campaign', '')))}</b>: measured vs simulated "
              "radar velocity and magnetometer, residuals (measured − simulated), total angle of attack, "
              "Mach number and polar diagram of the yaw motion in the non-rolling frame.</p>",
+             *(["<h2>Results</h2>", "<ul>" + "".join(
+                 f'<li><a href="{html.escape(href, quote=True)}">{html.escape(label)}</a></li>' for label, href in links)
+                 + "</ul>"] if links else []),
              "<h2>Summary</h2>",
              table(["trial", *columns.values()], ([tid, *(s.get(k) for k in columns)] for tid, s in trials.items()))]
     missing = summary.get("without_solution") or []

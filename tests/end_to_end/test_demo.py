@@ -27,3 +27,6 @@ def test_demo_runs_every_stage(tmp_path, capsys):
     # The posterior started from the demo's own fit (not a second one in posterior/fit).
     assert est["start"].startswith("least-squares") and not (out / "posterior" / "fit").exists()
     assert list((out / "posterior" / "figures").glob("predictive_*.png"))
+    index = (out / "index.html").read_text()
+    for href in ("posterior/report.html", "fit/estimates.json", "identifiability/identifiability.json"):
+        assert f'href="{href}"' in index and (out / href).is_file(), href

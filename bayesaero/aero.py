@@ -16,7 +16,7 @@ with ``s = sin(alpha_t)``. The parameters are the weights, named as in the thesi
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -207,6 +207,36 @@ class AeroDescription:
         if coefficient not in self.tables:
             return np.zeros(np.broadcast_shapes(np.shape(mach), np.shape(alpha_t)))
         return self.with_values(values).tables[coefficient].evaluate(mach, alpha_t) if values else self.tables[coefficient].evaluate(mach, alpha_t)
+
+    def design(self, coefficient: str, mach: Any, alpha_t: Any, names: Sequence[str] | None = None) -> np.ndarray:
+        """Linear map from weights to one coefficient on points, shape (n_points, len(names)).
+
+        ``evaluate(coefficient, mach, alpha_t) = design(...) @ vector`` with ``names`` the
+        description's ``parameter_names`` (default); other names (another coefficient's
+        weights, initial states) get zero columns. Coefficients are linear in the weights,
+        so this is also their gradient.
+        """
+        names = list(self.parameter_names if names is None else names)
+        mach = np.atleast_1d(np.asarray(mach, float))
+        alpha_t = np.atleast_1d(np.asarray(alpha_t, float))
+        G = np.zeros((np.broadcast(mach, alpha_t).size, len(names)))
+        if coefficient not in self.tables:
+            return G
+        t = self.tables[coefficient]
+        B = basis(mach, alpha_t, t.mach_ref, t.alpha_bar).reshape(-1, len(TERMS))
+        col = {n: i for i, n in enumerate(names)}
+        for k, term in enumerate(TERMS):
+            i = col.get(parameter_name(coefficient, term))
+            if i is not None:
+                G[:, i] = B[:, k]
+        return G
+
+    def normal_force_design(self, mach: Any, names: Sequence[str] | None = None) -> np.ndarray:
+        """:meth:`design` of the normal-force slope CNa = CD + CLa at alpha_t = 0 (per rad).
+
+        CNa is what moves Cma between c.g. positions (MODEL.md, eq. 4.3).
+        """
+        return self.design("CD", mach, 0.0, names) + self.design("CLa", mach, 0.0, names)
 
     def with_values(self, values: Mapping[str, float] | None) -> "AeroDescription":
         """The same terms with other weights (only names of this description allowed)."""

@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 from typing import Iterator
 
+from .bayes.sample import truth_coverage
 from .campaign import load_campaign, write_campaign
 from .pipeline import run_fit, run_identifiability, run_sample
 from .predict import predict, predicted_campaign, truth_states
@@ -61,8 +62,7 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
     diag = run_sample(campaign, out / "posterior", draws=draws, tune=tune, chains=2, seed=seed,
                       init=out / "fit" / "estimates.json", predictive=100, command=command)
     post = json.loads((out / "posterior" / "estimates.json").read_text())
-    free = {n: p for n, p in post["parameters"].items() if not p.get("fixed")}
-    covered = sum(p["hdi_90"][0] <= campaign.truth.values[n] <= p["hdi_90"][1] for n, p in free.items())
+    cover = truth_coverage(post, campaign.truth.values)
     cna = ", ".join(f"{e['mean']:.2f} +/- {e['sd']:.2f} at Mach {e['mach']:g}" for e in post["CNa"].values())
     from .report.html import flight_index
     from .tomlfile import write_text_atomic
@@ -74,5 +74,5 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
         ("identifiability", "identifiability/identifiability.json")]))
     yield (f"posterior {'converged' if diag['converged'] else 'NOT converged: ' + '; '.join(diag['problems'])} "
            f"(R-hat <= {diag['max_rhat']:.3f}, {100 * diag['divergence_fraction']:.2f} % divergent); "
-           f"90 % intervals hold the truth for {covered} of {len(free)} weights; CNa {cna} "
+           f"90 % intervals hold the truth for {sum(cover.values())} of {len(cover)} weights; CNa {cna} "
            f"-> {out / 'posterior'}")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from bayesaero.bayes import build_model, model_info
+from bayesaero.bayes.sample import truth_coverage
 from bayesaero.engine import RK4, loglik
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
@@ -31,21 +32,19 @@ def _best(f, n: int = 20) -> float:
 
 def analyse(camp, out_dir: Path) -> dict:
     """Targets of the issue from a full run's files: R-hat, ESS, divergences, coverage, CNa."""
-    from bayesaero.bayes.priors import coefficient_design
-
     est = json.loads((out_dir / "estimates.json").read_text())
     diag = json.loads((out_dir / "diagnostics.json").read_text())
     truth = camp.truth.values
     params = est["parameters"]
     shared = [n for n, e in params.items() if not e.get("fixed")]
-    cover = {n: bool(params[n]["hdi_90"][0] <= truth[n] <= params[n]["hdi_90"][1]) for n in shared}
+    cover = truth_coverage(est, truth)
     ess_shared = {n: diag["ess_bulk"][f"aero[{n}]"] for n in shared}
     rhat_shared = {n: diag["rhat"][f"aero[{n}]"] for n in shared}
     aero = camp.vehicle.aero
     cna = {}
     for key, e in est["CNa"].items():  # the posterior's CNa (estimates.json), against the truth
-        G = coefficient_design(aero, "CD", e["mach"], 0.0) + coefficient_design(aero, "CLa", e["mach"], 0.0)
-        cna[key] = {"mean": e["mean"], "sd": e["sd"], "hdi_90": e["hdi_90"], "truth": float(G[0] @ camp.truth.vector)}
+        cna[key] = {"mean": e["mean"], "sd": e["sd"], "hdi_90": e["hdi_90"],
+                    "truth": float(aero.normal_force_design(e["mach"])[0] @ camp.truth.vector)}
     return {
         "max_rhat": diag["max_rhat"], "min_ess_bulk": diag["min_ess_bulk"], "min_ess_tail": diag["min_ess_tail"],
         "divergences": diag["divergences"], "divergence_fraction": diag["divergence_fraction"],
@@ -88,8 +87,6 @@ def analyse_space_probe(camp, out_dir: Path) -> dict:
     """Issue 5 on the space probe: Cmq inside its envelope, unstable near Mach 1, stable at 2.5-3."""
     import xarray as xr
 
-    from bayesaero.bayes.priors import coefficient_design
-
     diag = json.loads((out_dir / "diagnostics.json").read_text())
     est = json.loads((out_dir / "estimates.json").read_text())
     tree = xr.open_datatree(out_dir / "posterior.nc", engine="h5netcdf")
@@ -97,14 +94,11 @@ def analyse_space_probe(camp, out_dir: Path) -> dict:
     aero = camp.vehicle.aero
     cmq = {}
     for mach in (1.0, 1.2, 1.5, 2.0, 2.5, 3.0):
-        G = coefficient_design(aero, "Cmq", np.array([mach]), 0.0)[0]
+        G = aero.design("Cmq", mach, 0.0)[0]
         d = a @ G
         cmq[f"M{mach}"] = {"mean": float(d.mean()), "eti_90": [float(q) for q in np.quantile(d, [0.05, 0.95])],
                            "p_positive": float((d > 0).mean()), "truth": float(G @ camp.truth.vector)}
-    params = est["parameters"]
-    shared = [n for n, e in params.items() if not e.get("fixed")]
-    truth = camp.truth.values
-    cover = {n: bool(params[n]["hdi_90"][0] <= truth[n] <= params[n]["hdi_90"][1]) for n in shared}
+    cover = truth_coverage(est, camp.truth.values)
     return {"max_rhat": diag["max_rhat"], "min_ess_bulk": diag["min_ess_bulk"], "min_ess_tail": diag["min_ess_tail"],
             "divergence_fraction": diag["divergence_fraction"], "sampling_wall_s": diag["wall_time_s"],
             "envelope_pressure": diag.get("envelope_pressure"), "Cmq_over_mach_alpha0": cmq,

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..aero import COEFFICIENTS, TERMS, AeroDescription, basis, parameter_name
+from ..aero import COEFFICIENTS, AeroDescription
 from ..dynamics import INITIAL_STATE_NAMES, magnetometer_body
 from ..vehicle import MODELS_DIR, Vehicle
 from ..stability import fin_cant_spin
@@ -103,24 +103,8 @@ class AeroPrior:
 
 
 def coefficient_design(aero: AeroDescription, coefficient: str, mach: Any, alpha_t: Any) -> np.ndarray:
-    """Linear map from all weights to one coefficient on points, shape (n_points, n_parameters).
-
-    ``C(points) = coefficient_design(...) @ aero.vector`` (zero columns for the other
-    coefficients' weights).
-    """
-    mach = np.atleast_1d(np.asarray(mach, float))
-    alpha_t = np.atleast_1d(np.asarray(alpha_t, float))
-    names = aero.parameter_names
-    G = np.zeros((np.broadcast(mach, alpha_t).size, len(names)))
-    if coefficient not in aero.tables:
-        return G
-    t = aero.tables[coefficient]
-    B = basis(mach, alpha_t, t.mach_ref, t.alpha_bar).reshape(-1, len(TERMS))
-    for k, term in enumerate(TERMS):
-        n = parameter_name(coefficient, term)
-        if n in names:
-            G[:, names.index(n)] = B[:, k]
-    return G
+    """Linear map from all weights to one coefficient on points (:meth:`AeroDescription.design`)."""
+    return aero.design(coefficient, mach, alpha_t)
 
 
 def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relative_width: float = 0.5,

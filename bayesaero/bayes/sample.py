@@ -227,19 +227,22 @@ def _summary(x: np.ndarray) -> dict[str, Any]:
     return {"estimate": m, "mean": m, "sd": s, "hdi_90": list(hdi(x, 0.9))}
 
 
+def truth_coverage(estimates: Mapping[str, Any], truth: Mapping[str, float]) -> dict[str, bool]:
+    """Per sampled weight of an ``estimates.json``: does its ``hdi_90`` hold the known value?
+
+    For simulated campaigns (``campaign.truth.values``); held weights are left out.
+    """
+    return {n: bool(e["hdi_90"][0] <= truth[n] <= e["hdi_90"][1])
+            for n, e in estimates["parameters"].items() if not e.get("fixed")}
+
+
 def normal_force_slope(aero, a: np.ndarray, machs: Sequence[float]) -> dict[str, dict[str, Any]]:
     """Posterior of CNa = CD + CLa (per rad, alpha_t = 0) at each Mach number.
 
     ``a`` (parameter, sample): draws of all weights. CNa is what the two c.g. positions
     determine (eq. 4.3, ``Cma(cg2) = Cma(cg1) + CNa (Xcg2 - Xcg1)/d``); keys ``"M<mach>"``.
     """
-    from .priors import coefficient_design
-
-    out = {}
-    for m in machs:
-        G = (coefficient_design(aero, "CD", m, 0.0) + coefficient_design(aero, "CLa", m, 0.0))[0]
-        out[f"M{m:g}"] = {"mach": float(m)} | _summary(G @ a)
-    return out
+    return {f"M{m:g}": {"mach": float(m)} | _summary(aero.normal_force_design(m)[0] @ a) for m in machs}
 
 
 def estimates(model, tree: xr.DataTree, *, diagnostics: Mapping[str, Any] | None = None,

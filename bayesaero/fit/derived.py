@@ -179,10 +179,8 @@ def cna_curve(aero: AeroDescription, names: Sequence[str], covariance: np.ndarra
     cov = np.nan_to_num(np.asarray(covariance, float), nan=0.0)
     values, sds = [], []
     for m in mach:
-        v = sum(float(aero.evaluate(c, m, 0.0)) for c in ("CD", "CLa") if c in aero.tables)
-        g = sum(term_gradient(aero, names, c, m, 0.0) for c in ("CD", "CLa") if c in aero.tables)
-        values.append(v)
-        sds.append(coefficient_sd(g, cov) if np.ndim(g) else 0.0)
+        values.append(float(aero.normal_force_design(m)[0] @ aero.vector))
+        sds.append(coefficient_sd(aero.normal_force_design(m, names)[0], cov))
     return {"mach": [float(m) for m in mach], "estimate": values, "sd": sds}
 
 

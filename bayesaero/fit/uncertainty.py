@@ -295,14 +295,7 @@ def coefficient_sd(gradient: np.ndarray, covariance: np.ndarray) -> float:
 
 def term_gradient(aero: AeroDescription, names: Sequence[str], coefficient: str, mach: float, alpha_t: float) -> np.ndarray:
     """d C(mach, alpha_t) / d(weights ``names``) (zero for weights of other coefficients)."""
-    table = aero.tables[coefficient]
-    b = basis(mach, alpha_t, table.mach_ref, table.alpha_bar)
-    g = np.zeros(len(names))
-    for i, n in enumerate(names):
-        split = split_parameter_name(n)
-        if split and split[0] == coefficient:
-            g[i] = float(b[TERMS.index(split[1])])
-    return g
+    return aero.design(coefficient, mach, alpha_t, names)[0]
 
 
 __all__ = ["DETERMINED", "NOT_DETERMINED", "Uncertainty", "aero_magnitudes", "coefficient_sd", "cramer_rao",

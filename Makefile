@@ -19,7 +19,9 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/bayesaero demo --out reports/demo --force
 
+# The import contracts of pyproject.toml (docs/ARCHITECTURE.md) first: a wrong import fails fast.
 test: $(STAMP)
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -1,8 +1,8 @@
 """bayesaero: aerodynamic coefficients with honest uncertainty from free-flight range data.
 
-The public API, layer by layer (data flows one way)::
-
-    vehicle, aero, campaign  ->  dynamics  ->  engine  ->  simulate, predict, stability
+The public API below re-exports the lower layers (vehicle and aero descriptions,
+campaigns, dynamics, engine, simulate, predict). The layers, what each owns and the import
+rule that CI checks are in docs/ARCHITECTURE.md.
 
 >>> import bayesaero as ba
 >>> plan = ba.load_plan(ba.builtin_plan_path("basic-finner"))

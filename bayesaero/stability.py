@@ -88,7 +88,6 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "EpicyclicModes",
     "LinearCoefficients",
-    "CharacteristicFrequencies",
     "static_stability",
     "cma_at_cg",
     "equilibrium_spin",
@@ -104,7 +103,6 @@ __all__ = [
     "linearized_eigenvalues",
     "linearized_modes",
     "modes_along_trajectory",
-    "characteristic_frequencies",
 ]
 
 Approximation = Literal["exact", "mccoy"]
@@ -704,62 +702,3 @@ def modes_along_trajectory(
     Iy = 0.5 * (mass_props.Iy + mass_props.Iz)
     return epicyclic_modes(V, p, rho, d, mass_props.mass_kg, mass_props.Ix, Iy, C["CD"], C["CLa"], cma, C["Cmq"],
                            approximation=approximation)
-
-
-@dataclass(frozen=True)
-class CharacteristicFrequencies:
-    """Angular rates of the motion, rad/s (all non-negative).
-
-    Attributes
-    ----------
-    roll : ndarray
-        ``|p|``: roll angle, and the magnetometer signal, turn at this rate.
-    fast, slow : ndarray
-        ``|omega_fast|, |omega_slow|``, non-rolling frame (Euler angles ``theta, psi``).
-    body_fast, body_slow : ndarray
-        ``|omega - p|``: ``alpha, beta, q, r`` oscillate at these rates in body axes.
-    """
-
-    roll: NDArray[np.float64]
-    fast: NDArray[np.float64]
-    slow: NDArray[np.float64]
-    body_fast: NDArray[np.float64]
-    body_slow: NDArray[np.float64]
-
-    @property
-    def max_rate(self) -> NDArray[np.float64]:
-        """Largest rate of any state, rad/s (``<= |p| + max |omega|``)."""
-        return np.maximum.reduce([self.roll, self.fast, self.slow, self.body_fast, self.body_slow])
-
-    def max_step(self, points_per_cycle: float = 20.0) -> NDArray[np.float64]:
-        """Step giving ``points_per_cycle`` steps per period of the fastest rate, s."""
-        with np.errstate(divide="ignore"):
-            return 2.0 * np.pi / (points_per_cycle * self.max_rate)
-
-
-def characteristic_frequencies(
-    V: ArrayLike, p: ArrayLike, rho: ArrayLike, d: ArrayLike, mass: ArrayLike, Ix: ArrayLike, Iy: ArrayLike,
-    Cma: ArrayLike, CLa: ArrayLike = 0.0, Cmq: ArrayLike = 0.0, CD: ArrayLike = 0.0,
-) -> CharacteristicFrequencies:
-    """Yaw and spin rates, for choosing an integration step or a sampling rate.
-
-    The epicyclic frequencies (:func:`epicyclic_modes`, exact roots) in the non-rolling
-    frame and in body axes, and the roll rate. ``.max_rate`` is the fastest of them.
-
-    Parameters
-    ----------
-    V, p, rho, d, mass, Ix, Iy, Cma : array_like
-        As :func:`epicyclic_modes` (SI, rad/s).
-    CLa, Cmq, CD : array_like
-        Optional; they change the frequencies only at second order.
-
-    Returns
-    -------
-    CharacteristicFrequencies
-    """
-    m = epicyclic_modes(V, p, rho, d, mass, Ix, Iy, CD, CLa, Cma, Cmq)
-    p = np.broadcast_to(_f(p), m.omega_fast.shape)
-    return CharacteristicFrequencies(
-        roll=np.abs(p), fast=np.abs(m.omega_fast), slow=np.abs(m.omega_slow),
-        body_fast=np.abs(m.omega_fast - p), body_slow=np.abs(m.omega_slow - p),
-    )

@@ -53,7 +53,7 @@ from .model import MAGNETOMETER_CHANNELS, Campaign, MagnetometerSeries, RadarSer
 Severity = Literal["info", "warning", "error"]
 SEVERITIES: tuple[str, ...] = ("info", "warning", "error")
 
-#: 1.4826 * MAD is the standard deviation of Gaussian noise.
+#: Standard deviation of Gaussian noise per unit of its median absolute deviation (1 / Phi^-1(3/4)).
 MAD_TO_SIGMA = 1.4826
 
 
@@ -293,7 +293,7 @@ def find_spikes(
     Each run of finite, evenly sampled samples (broken at nan and at jumps in ``t``) is
     fitted by :func:`robust_local_fit` (``window`` samples,
     degree ``order``, spikes weighted out); a sample is a spike when its residual exceeds
-    ``threshold`` times the local robust noise sigma (1.4826 x running median of the
+    ``threshold`` times the local robust noise sigma (:data:`MAD_TO_SIGMA` x running median of the
     plain fit's |residual| over ``scale_window`` samples, at least half the run's own,
     corrected for the fit's own weight; see :func:`robust_local_fit`). Runs shorter than
     ``window`` are not judged. The first and last ``window // 2`` samples of a run are seen
@@ -363,7 +363,7 @@ def robust_local_fit(
     -------
     fit : ndarray, shape (n,)
     sigma : ndarray, shape (n,)
-        Local robust 1-sigma of the noise: 1.4826 x running median of the plain fit's
+        Local robust 1-sigma of the noise: :data:`MAD_TO_SIGMA` x running median of the plain fit's
         |residual|, over ``sqrt(1 - h)`` (h: the centre sample's weight on its own value).
     out : ndarray of bool, shape (n,)
         The samples weighted out at the end.

@@ -1,6 +1,8 @@
-# Integrator kernels. This file is not imported on its own: codegen appends it to the
-# generated module, after `coefficients`, `rhs`, `rhs_jac` and `magnetometer`, so that
-# numba's disk cache is keyed on one file (see codegen.py).
+# The RK4 integrator with forward sensitivities and the fused log-likelihood. This file is
+# never imported: codegen._generate_source appends its text to the generated module, after
+# the kernels it calls (value_kernel, jacobian_kernel, position_rates, sens_rhs and
+# magnetometer), so that numba's disk cache is keyed on that one module, whose name hashes
+# this file too (see codegen.py). Only the names defined above it are in scope here.
 # ruff: noqa: F821
 
 #: Status codes returned by the integrators (see engine.solver.STATUS_MESSAGES).
@@ -98,8 +100,10 @@ def integrate(x0, W, k, mref, abar, active, H, A, offset, t0, h, t_radar, t_mag,
     the exact derivatives of the discrete solution (and of its Hermite interpolant).
 
     mode 0 stores outputs (radar V, magnetometer in the trial's frame, their derivatives
-    when sens, states at t_states); mode 1 returns the Gaussian log-likelihood and its
-    gradient without storing sensitivities (w_* are 1/sigma; nan data are skipped).
+    when sens, states at t_states); mode 1 returns the log-likelihood, Gaussian (nu <= 0)
+    or Student-t (nu > 0), adds its gradient to grad (when sens) and its derivative with
+    respect to each noise scale (radar, three magnetometer channels) to dsig, without
+    storing outputs or sensitivities (w_* are 1/sigma; nan data are skipped).
     status[0] = code, status[1] = time of failure. Returns the log-likelihood (mode 1).
     """
     n_a = active.shape[0]

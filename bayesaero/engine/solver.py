@@ -109,6 +109,9 @@ def characteristic_rate(case: FlightCase, x0: np.ndarray, aero: AeroDescription,
     In body axes alpha and beta of a rolling projectile oscillate at about ``|p| +
     omega_yaw``; ``omega_yaw = sqrt(-qbar S d Cma / Iy)`` (statically stable) or the
     growth rate (unstable). Pitch/yaw rates at launch are included for tumbling starts.
+    The one rate rule of the package: it bounds the exact body-axis rates of the linear
+    theory (:func:`bayesaero.stability.epicyclic_modes`, a higher layer), which
+    tests/unit/test_stability.py checks on every built-in trial.
     """
     k = case.constants
     V = float(x0[0])

@@ -48,6 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..aero import TERMS, AeroDescription, basis, parameter_name
+from ..campaign.faults import MAD_TO_SIGMA
 from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4, FlightCase, TrialSolution, solve
 from ..errors import InputError, IntegrationError, Problem
@@ -153,7 +154,7 @@ def difference_noise(y: np.ndarray, order: int) -> float:
     if d.size < 10:
         return float("nan")
     mad = float(np.median(np.abs(d - np.median(d))))
-    return 1.4826 * mad / math.sqrt(math.comb(2 * order, order))
+    return MAD_TO_SIGMA * mad / math.sqrt(math.comb(2 * order, order))
 
 
 def _trial_file(trial, name: str) -> str:

@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 
 from bayesaero import dynamics, stability as st
+from bayesaero.engine import characteristic_rate
 from bayesaero.vehicle import load_vehicle
+from tests.conftest import plan_case
 
 #: Roundoff level for two computations of the same exact roots (quadratic vs 4x4 eig).
 ROUNDOFF = 1e-9
@@ -261,19 +263,28 @@ def test_modes_along_trajectory_vectorised() -> None:
     assert m2.root_fast.shape == (4, 2)
 
 
-def test_characteristic_frequencies() -> None:
-    b = BF
-    cf = st.characteristic_frequencies(b["V"], b["p"], b["rho"], b["d"], b["mass"], b["Ix"], b["Iy"], b["Cma"],
-                                       CLa=b["CLa"], Cmq=b["Cmq"], CD=b["CD"])
-    m = modes()
-    assert float(cf.body_slow) == pytest.approx(abs(float(m.omega_slow) - b["p"]), rel=1e-12)
-    assert float(cf.max_rate) == pytest.approx(max(b["p"], abs(m.omega_fast - b["p"]), abs(m.omega_slow - b["p"])))
-    assert cf.max_rate <= b["p"] + max(abs(m.omega_fast), abs(m.omega_slow)) + 1e-9
-    assert float(cf.max_step(20.0)) == pytest.approx(2 * math.pi / (20.0 * float(cf.max_rate)))
-    # No spin, no damping: the rate is sqrt(-Ma).
-    cf0 = st.characteristic_frequencies(b["V"], 0.0, b["rho"], b["d"], b["mass"], b["Ix"], b["Iy"], b["Cma"])
-    Ma = lin_coeffs(p=0.0).Ma
-    assert float(cf0.max_rate) == pytest.approx(math.sqrt(-float(Ma)), rel=1e-12)
+def test_engine_step_rate_bounds_the_epicyclic_rates(basic_finner_plan, space_probe_plan) -> None:
+    """The engine's step rule resolves the fastest body-axis rate of the linear theory.
+
+    ``engine.characteristic_rate`` (``|p| + omega_yaw + |(q, r)|``, the rate behind the RK4
+    step) must be at least the fastest of ``|p|``, ``|omega|`` and ``|omega - p|`` from the
+    exact epicyclic roots at launch (c.g.-transferred Cma), so that a step of 0.15 rad at
+    that rate never under-resolves the motion; and close to it, so that the step is not
+    needlessly small. Every built-in trial (spinning finners; the space probe, Ix > Iy).
+    """
+    for plan in (basic_finner_plan, space_probe_plan):
+        for tp in plan.trials:
+            case = plan_case(plan, tp, duration_s=0.01)
+            x0, k, aero = case.x0, case.constants, plan.truth
+            V, p = float(x0[0]), float(x0[3])
+            at = math.acos(min(1.0, math.cos(x0[1]) * math.cos(x0[2])))
+            CD, CLa, _, _, Cma, Cmq = aero.evaluate_all(V / k.a, at, aero.weight_matrix(None))
+            m = st.epicyclic_modes(V, p, k.rho, k.d, k.mass, k.Ix, k.Iy, CD, CLa,
+                                   st.cma_at_cg(Cma, CD, CLa, k.dx_over_d), Cmq)
+            omega = np.array([float(m.omega_fast), float(m.omega_slow)])
+            fastest = max(abs(p), *np.abs(omega), *np.abs(omega - p))
+            rate = characteristic_rate(case, x0, aero)
+            assert fastest <= rate <= 1.1 * fastest, (plan.vehicle.name, tp.id, rate, fastest)
 
 
 def test_bad_approximation_name() -> None:

@@ -222,6 +222,32 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_design(args: argparse.Namespace) -> int:
+    from .design import load_candidates, run_design
+    from .parallel import check_scheduler
+
+    campaign = _load(args.campaign)  # bad input is refused before --out is touched
+    load_candidates(args.candidates, campaign)
+    check_scheduler(args.scheduler)
+    settings = {"campaign": Path(args.campaign), "candidates": Path(args.candidates), "fit": args.fit,
+                "posterior": args.posterior, "parameters": args.parameters, "targets": args.targets, "n": args.n,
+                "criterion": args.criterion, "draws": args.draws, "prior_sd": args.prior_sd}
+    command = _command(args)
+    doc = _resumable(args, "design", settings, None, "design.json", "scored trials and candidates",
+                     lambda: run_design(campaign, args.candidates, Path(args.out), fit=args.fit, posterior=args.posterior,
+                                        parameters=_names(args.parameters), targets=args.targets, n=args.n,
+                                        criterion=args.criterion, draws=args.draws, prior_sd=args.prior_sd,
+                                        scheduler=args.scheduler, workers=args.workers, command=command))
+    for s in doc["selection"]:
+        extra = ", ".join(f"{t} sd x{v['ratio']:.2f}" for t, v in s["targets"].items())
+        print(f"{s['step']}. {s['id']}: +{s['information_gain_nats']:.2f} nats" + (f"; {extra}" if extra else ""))
+    for cid, reason in doc["failed"].items():
+        print(f"not scored: {cid}: {reason}", file=sys.stderr)
+    print(f"least costly existing trial to drop: {doc['existing']['least_cost_drop']}")
+    print(f"wrote {Path(args.out) / 'design.json'} and {Path(args.out) / 'report.html'}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -330,6 +356,37 @@ def _output_options(p: argparse.ArgumentParser, what: str = "folder to write") -
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
 
 
+def _design_parser(sub) -> None:
+    """``bayesaero design``: which shots to fire next."""
+    p = sub.add_parser("design", help="experiment design: rank candidate shots by the information they add",
+                       description="Simulate every candidate shot (grids allowed) at the current estimate, score it "
+                                   "by the Fisher information it adds to the campaign (D, A, predicted sd of targets; "
+                                   "averaged over posterior draws), pick the best --n greedily and score the existing "
+                                   "trials; writes design.json, report.html, coverage.png. Interrupted runs resume.")
+    p.add_argument("campaign", help="campaign folder")
+    p.add_argument("--candidates", required=True, type=existing_file,
+                   help="candidate file (TOML; examples in models/candidates/)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--fit", help="folder (or estimates.json) of a multiple fit: the current estimate")
+    source.add_argument("--posterior", help="folder of a `bayesaero sample` run: scores averaged over its draws")
+    p.add_argument("--parameters", type=name_list, help="comma-separated estimated weights (default: the fit's or "
+                                                       "posterior's, else the vehicle's defaults)")
+    p.add_argument("--targets", nargs="+", metavar="TARGET",
+                   help="weights (Cmq1), coefficients at a point (Cma@1.3 or Cma@1.3/5 for alpha_t 5 deg) or over "
+                        "a Mach range (Cmq@1.2-2.6); comma-separated lists allowed")
+    p.add_argument("--n", type=positive_int, default=3, help="shots to pick (default 3)")
+    p.add_argument("--criterion", choices=["D", "A", "targets"], default=None,
+                   help="ranking (default: targets when --targets is given, else D)")
+    p.add_argument("--draws", type=positive_int, default=20, help="posterior draws to average over (default 20)")
+    p.add_argument("--prior-sd", dest="prior_sd", type=float, default=1.0,
+                   help="prior sd of every weight relative to its size (default 1: keeps the criteria finite)")
+    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
+                                                        "or the address of a running Dask scheduler")
+    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    _output_options(p)
+    p.set_defaults(func=cmd_design)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bayesaero",
@@ -434,6 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
     _output_options(p)
     p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (method nuts)")
     p.set_defaults(func=cmd_sensitivity)
+
+    _design_parser(sub)
 
     p = sub.add_parser("demo", help="the main job on the built-in Basic Finner campaign",
                        description="Simulate the built-in Basic Finner campaign, predict it, write plots, "

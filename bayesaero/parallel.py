@@ -195,14 +195,14 @@ class RunSummary:
 # --------------------------------------------------------------------------- JSON documents
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     """JSON-ready copy: numpy scalars/arrays to Python, non-finite floats to None."""
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, bool) or value is None or isinstance(value, (str, int)):
         return value
     if isinstance(value, float):
@@ -211,7 +211,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def _roundtrip(value: Any) -> Any:
-    return json.loads(json.dumps(_jsonable(value), allow_nan=False))
+    return json.loads(json.dumps(jsonable(value), allow_nan=False))
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._=+-]+")
@@ -546,9 +546,9 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
 
 def fingerprint(*parts: Any) -> str:
     """A short stable hash of JSON-ready parts (the settings a task's result depends on)."""
-    text = json.dumps(_jsonable(list(parts)), sort_keys=True, allow_nan=False)
+    text = json.dumps(jsonable(list(parts)), sort_keys=True, allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 __all__ = ["DONE", "FAILED", "RunSummary", "Task", "TaskResult", "WorkerSetup", "check_scheduler", "fingerprint",
-           "in_worker", "result_path", "run_many", "warm_engine_cache"]
+           "in_worker", "jsonable", "result_path", "run_many", "warm_engine_cache"]

@@ -68,6 +68,8 @@ _TRIAL_KEYS = {
     "magnetometer_rate_hz", "noise_radar_m_s", "noise_magnetometer", "magnetometer_dropouts_s",
     "radar_dropouts_s", "frame", "gain", "misalignment", "offset", "sabot_alpha_deg",
 }
+#: The keys of a plan's ``[[trials]]`` table (also those of a design candidate).
+TRIAL_KEYS = frozenset(_TRIAL_KEYS)
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,66 @@ def _calibration(doc: TomlDocument, t: Mapping[str, Any], pre: str, problems: Pr
     return calibration
 
 
+def trial_plan(doc: TomlDocument, t: Mapping[str, Any], pre: str, vehicle: Vehicle | None, truth: AeroDescription,
+               atmosphere: Atmosphere | None, problems: ProblemCollector, seen: set[str]) -> TrialPlan | None:
+    """One planned trial from a table with the keys of a plan's ``[[trials]]`` (module docstring).
+
+    Every problem is added to ``problems`` with the file, line and dotted key (``pre`` is
+    the table's prefix, ``trials.0``); returns None when the trial cannot be built.
+    ``seen`` holds the ids taken so far (updated). The spin from ``spin_fraction`` is the
+    fin-cant equilibrium spin of ``truth``. Also used by the candidate files of
+    :mod:`bayesaero.design`.
+    """
+    doc.check_keys(problems, t, sorted(_TRIAL_KEYS), pre)
+    tid = t.get("id")
+    if not isinstance(tid, str) or not tid or "/" in tid or tid in seen:
+        problems.add(doc.path, "trial id must be a unique non-empty string without '/'", doc.line_of(f"{pre}.id"), f"{pre}.id")
+        return None
+    seen.add(tid)
+    model_name = t.get("model")
+    model = None
+    if vehicle is not None:
+        if not isinstance(model_name, str) or model_name not in vehicle.models:
+            problems.add(doc.path, f"unknown model {model_name!r}; {vehicle.name} has {', '.join(vehicle.models)}", doc.line_of(f"{pre}.model"), f"{pre}.model")
+        else:
+            model = vehicle.models[model_name]
+    num = lambda key, default=None, **kw: get_number(doc, t, key, pre, problems, required=default is None, default=default, **kw)  # noqa: E731
+    mach0 = num("mach0", positive=True, low=0.05, high=10.0)
+    alpha0 = math.radians(num("alpha0_deg", 0.0, low=-60.0, high=60.0) or 0.0)
+    beta0 = math.radians(num("beta0_deg", 0.0, low=-60.0, high=60.0) or 0.0)
+    t0 = num("free_flight_from_s", 0.0, low=0.0, high=100.0) or 0.0
+    duration = num("duration_s", positive=True, low=1e-3, high=100.0)
+    fr = num("radar_rate_hz", positive=True, low=1.0, high=1e6)
+    fm = num("magnetometer_rate_hz", positive=True, low=1.0, high=1e6)
+    noise = Noise(num("noise_radar_m_s", positive=True, low=1e-9, high=100.0), num("noise_magnetometer", positive=True))
+    elevation = num("elevation_deg", 0.0, low=-80.0, high=80.0) or 0.0
+    azimuth = num("azimuth_deg", 0.0, low=-360.0, high=360.0) or 0.0
+    frame = t.get("frame", "body")
+    calibration = MagnetometerCalibration()
+    if frame not in ("body", "raw"):
+        problems.add(doc.path, "frame must be 'body' or 'raw'", doc.line_of(f"{pre}.frame"), f"{pre}.frame")
+    elif frame == "raw":
+        calibration = _calibration(doc, t, pre, problems) or calibration
+    elif any(k in t for k in ("gain", "misalignment", "offset")):
+        key = next(f"{pre}.{k}" for k in ("gain", "misalignment", "offset") if k in t)
+        problems.add(doc.path, 'gain, misalignment and offset apply to frame = "raw" only', doc.line_of(key), key)
+    mag_gaps = _intervals(doc, t.get("magnetometer_dropouts_s"), f"{pre}.magnetometer_dropouts_s", problems)
+    radar_gaps = _intervals(doc, t.get("radar_dropouts_s"), f"{pre}.radar_dropouts_s", problems)
+    if model is None or mach0 is None or duration is None or fr is None or fm is None or atmosphere is None:
+        return None
+    V0 = mach0 * atmosphere.speed_of_sound_m_s
+    if "p0_rad_s" in t:
+        p0 = num("p0_rad_s", 0.0) or 0.0
+    else:
+        p0 = (num("spin_fraction", 1.0) or 0.0) * fin_cant_spin(truth, model, V0, atmosphere.speed_of_sound_m_s)
+    phi0 = math.radians(num("phi0_deg", 0.0) or 0.0)
+    x0 = np.array([V0, alpha0, beta0, p0, num("q0_rad_s", 0.0) or 0.0, num("r0_rad_s", 0.0) or 0.0,
+                   phi0, math.radians(elevation) + alpha0, math.radians(azimuth) - beta0])
+    launch = Launch(mach0=mach0, alpha0_deg=num("sabot_alpha_deg", 0.0) or math.degrees(alpha0), cant_deg=model.cant_deg,
+                    elevation_deg=elevation, azimuth_deg=azimuth, free_flight_from_s=t0)
+    return TrialPlan(tid, model_name, mach0, x0, launch, duration, fr, fm, noise, mag_gaps, radar_gaps, calibration)
+
+
 def load_plan(path: str | Path) -> Plan:
     """Read and check a plan; every problem is reported with file, line and key."""
     from .atmosphere import parse_atmosphere
@@ -202,54 +264,9 @@ def load_plan(path: str | Path) -> Plan:
         if not isinstance(t, Mapping):
             problems.add(doc.path, "must be a table", doc.line_of(pre), pre)
             continue
-        doc.check_keys(problems, t, sorted(_TRIAL_KEYS), pre)
-        tid = t.get("id")
-        if not isinstance(tid, str) or not tid or "/" in tid or tid in seen:
-            problems.add(doc.path, "trial id must be a unique non-empty string without '/'", doc.line_of(f"{pre}.id"), f"{pre}.id")
-            continue
-        seen.add(tid)
-        model_name = t.get("model")
-        model = None
-        if vehicle is not None:
-            if not isinstance(model_name, str) or model_name not in vehicle.models:
-                problems.add(doc.path, f"unknown model {model_name!r}; {vehicle.name} has {', '.join(vehicle.models)}", doc.line_of(f"{pre}.model"), f"{pre}.model")
-            else:
-                model = vehicle.models[model_name]
-        num = lambda key, default=None, **kw: get_number(doc, t, key, pre, problems, required=default is None, default=default, **kw)  # noqa: E731
-        mach0 = num("mach0", positive=True, low=0.05, high=10.0)
-        alpha0 = math.radians(num("alpha0_deg", 0.0, low=-60.0, high=60.0) or 0.0)
-        beta0 = math.radians(num("beta0_deg", 0.0, low=-60.0, high=60.0) or 0.0)
-        t0 = num("free_flight_from_s", 0.0, low=0.0, high=100.0) or 0.0
-        duration = num("duration_s", positive=True, low=1e-3, high=100.0)
-        fr = num("radar_rate_hz", positive=True, low=1.0, high=1e6)
-        fm = num("magnetometer_rate_hz", positive=True, low=1.0, high=1e6)
-        noise = Noise(num("noise_radar_m_s", positive=True, low=1e-9, high=100.0), num("noise_magnetometer", positive=True))
-        elevation = num("elevation_deg", 0.0, low=-80.0, high=80.0) or 0.0
-        azimuth = num("azimuth_deg", 0.0, low=-360.0, high=360.0) or 0.0
-        frame = t.get("frame", "body")
-        calibration = MagnetometerCalibration()
-        if frame not in ("body", "raw"):
-            problems.add(doc.path, "frame must be 'body' or 'raw'", doc.line_of(f"{pre}.frame"), f"{pre}.frame")
-        elif frame == "raw":
-            calibration = _calibration(doc, t, pre, problems) or calibration
-        elif any(k in t for k in ("gain", "misalignment", "offset")):
-            key = next(f"{pre}.{k}" for k in ("gain", "misalignment", "offset") if k in t)
-            problems.add(doc.path, 'gain, misalignment and offset apply to frame = "raw" only', doc.line_of(key), key)
-        mag_gaps = _intervals(doc, t.get("magnetometer_dropouts_s"), f"{pre}.magnetometer_dropouts_s", problems)
-        radar_gaps = _intervals(doc, t.get("radar_dropouts_s"), f"{pre}.radar_dropouts_s", problems)
-        if model is None or mach0 is None or duration is None or fr is None or fm is None or atmosphere is None:
-            continue
-        V0 = mach0 * atmosphere.speed_of_sound_m_s
-        if "p0_rad_s" in t:
-            p0 = num("p0_rad_s", 0.0) or 0.0
-        else:
-            p0 = (num("spin_fraction", 1.0) or 0.0) * fin_cant_spin(truth, model, V0, atmosphere.speed_of_sound_m_s)
-        phi0 = math.radians(num("phi0_deg", 0.0) or 0.0)
-        x0 = np.array([V0, alpha0, beta0, p0, num("q0_rad_s", 0.0) or 0.0, num("r0_rad_s", 0.0) or 0.0,
-                       phi0, math.radians(elevation) + alpha0, math.radians(azimuth) - beta0])
-        launch = Launch(mach0=mach0, alpha0_deg=num("sabot_alpha_deg", 0.0) or math.degrees(alpha0), cant_deg=model.cant_deg,
-                        elevation_deg=elevation, azimuth_deg=azimuth, free_flight_from_s=t0)
-        trials.append(TrialPlan(tid, model_name, mach0, x0, launch, duration, fr, fm, noise, mag_gaps, radar_gaps, calibration))
+        tp = trial_plan(doc, t, pre, vehicle, truth, atmosphere, problems, seen)
+        if tp is not None:
+            trials.append(tp)
     problems.raise_if_any()
     return Plan(str(data.get("name", doc.path.stem)), vehicle, truth, atmosphere, earth, tuple(trials), doc.path)
 

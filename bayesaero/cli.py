@@ -378,8 +378,9 @@ def _design_parser(sub) -> None:
     p.add_argument("--criterion", choices=["D", "A", "targets"], default=None,
                    help="ranking (default: targets when --targets is given, else D)")
     p.add_argument("--draws", type=positive_int, default=20, help="posterior draws to average over (default 20)")
-    p.add_argument("--prior-sd", dest="prior_sd", type=float, default=1.0,
-                   help="prior sd of every weight relative to its size (default 1: keeps the criteria finite)")
+    p.add_argument("--prior-sd", dest="prior_sd", type=float, default=10.0,
+                   help="prior sd of every weight relative to its size (default 10: keeps the criteria finite "
+                        "without changing the sd of a determined weight)")
     p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
                                                         "or the address of a running Dask scheduler")
     p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")

@@ -40,8 +40,9 @@ from .information import LAUNCH_SD_DEG, trial_information, weight_scales
 
 SCHEMA = "bayesaero-design/1"
 FILE_NAME = "design.json"
-#: Default prior sd of every weight, relative to its scale: the order of magnitude is known.
-PRIOR_SD = 1.0
+#: Default prior sd of every weight, relative to its scale: known within a factor of ten, so weak
+#: that it changes no determined sd (the fit has no prior) and keeps every criterion finite.
+PRIOR_SD = 10.0
 #: Trial id of a candidate while it is scored.
 CANDIDATE_TRIAL = "candidate"
 

@@ -78,7 +78,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -503,8 +503,10 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
     if scheduler == "local":
         n = workers or os.cpu_count() or 1
         n = max(1, min(n, len(todo)))
+        # Worker logs are silenced: a task's failure comes back as its result (with the
+        # traceback), and closing the cluster makes workers log lost heartbeats.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)
         client = Client(cluster)
         setup = WorkerSetup(bayesaero_cache=str(cache_dir()), warm=False)
     else:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from bayesaero.design import load_candidates, parse_targets
+from bayesaero.dynamics import INITIAL_STATE_NAMES
 from bayesaero.design.criteria import contributions, greedy, score
 from bayesaero.design.information import schur_information, trial_information, weight_scales
 from bayesaero.errors import InputError
@@ -186,3 +187,47 @@ def test_trial_information_matches_the_noise_weighted_sensitivities(short_campai
     # The radar sees the drag far better than the pitch damping; the magnetometer adds to both.
     assert radar_only["information"][0, 0] > 1e3 * radar_only["information"][2, 2]
     assert S[2, 2] > radar_only["information"][2, 2]
+
+
+def _fake_posterior(folder, campaign, free, n_chains=2, n_draws=4, seed=0):
+    """A posterior.nc with the layout of `bayesaero sample` (groups posterior: aero, x0) and its estimates.json."""
+    import json
+
+    import xarray as xr
+
+    rng = np.random.default_rng(seed)
+    aero = campaign.vehicle.aero
+    names = list(aero.parameter_names)
+    truth = np.array([campaign.truth.values[n] for n in names])
+    jitter = np.array([0.002 if n in free else 0.0 for n in names])
+    A = truth * (1 + jitter * rng.standard_normal((n_chains, n_draws, len(names))))
+    trials = list(campaign.trials)
+    X0 = np.array([campaign.trials[t].truth_x0 for t in trials])
+    X = np.broadcast_to(X0, (n_chains, n_draws) + X0.shape).copy()
+    post = xr.Dataset({"aero": (("chain", "draw", "parameter"), A), "x0": (("chain", "draw", "trial", "state"), X)},
+                      coords={"chain": np.arange(n_chains), "draw": np.arange(n_draws), "parameter": names,
+                              "trial": trials, "state": list(INITIAL_STATE_NAMES)})
+    folder.mkdir(parents=True, exist_ok=True)
+    xr.DataTree.from_dict({"posterior": post}).to_netcdf(folder / "posterior.nc", engine="h5netcdf")
+    params = {n: {"mean": float(truth[i]), "sd": 1.0, "fixed": n not in free} for i, n in enumerate(names)}
+    (folder / "estimates.json").write_text(json.dumps({"strategy": "bayes", "parameters": params}))
+    return A
+
+
+def test_posterior_draws_are_read_and_scores_averaged_over_them(tmp_path, short_campaign):
+    from bayesaero.design import estimate_from_posterior, run_design
+
+    free = ["CD0", "CD1", "Cma0", "Cma1", "Cmq0"]
+    A = _fake_posterior(tmp_path / "post", short_campaign, free)
+    est = estimate_from_posterior(short_campaign, tmp_path / "post", draws=3)
+    assert est.free == tuple(free) and est.n_draws == 3
+    flat = A.reshape(-1, A.shape[-1])
+    np.testing.assert_allclose(est.values, flat[[0, 4, 7]])  # evenly spread over both chains
+    cand = write(tmp_path, DEFAULTS + '[[candidates]]\nid = "m"\nmach0 = [1.3, 2.6]\n')
+    doc = run_design(short_campaign, cand, tmp_path / "out", posterior=tmp_path / "post", draws=3, targets=["Cma1"],
+                     scheduler="none", progress=False, report=False)
+    assert doc["n_draws"] == 3 and doc["weights"] == free and doc["estimate"].startswith("posterior")
+    assert [r["tumble_fraction"] for r in doc["ranking"]] == [0.0, 0.0]
+    assert doc["ranking"][0]["targets"]["Cma1"]["ratio"] < doc["ranking"][1]["targets"]["Cma1"]["ratio"] < 1.0
+    with pytest.raises(InputError, match="posterior.nc: file is missing"):
+        estimate_from_posterior(short_campaign, tmp_path, draws=3)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import tempfile
 import time
@@ -151,6 +152,7 @@ def main() -> int:
         work = Path(args.work or tmp)
         result = {"basic_finner": basic_finner(work, args.workers, not args.skip_refit),
                   "space_probe": space_probe(work, args.workers), "timing": timing(work, args.workers),
+                  "load_average_1_5_15_min": list(os.getloadavg()),
                   "provenance": provenance(" ".join(sys.argv), seed=0)}
     write_text_atomic(args.out, json.dumps(result, indent=1, allow_nan=False) + "\n")
     bf = result["basic_finner"]

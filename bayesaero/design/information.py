@@ -82,7 +82,7 @@ def schur_information(F: np.ndarray, n_weights: int, x0_precision: np.ndarray | 
 def trial_information(campaign: Campaign, trial: str, weights: Sequence[str], values: np.ndarray, x0: np.ndarray,
                       scales: np.ndarray, *, noise: Mapping[str, float] | None = None,
                       outputs: Sequence[str] = CHANNELS, launch_sd_deg: float = LAUNCH_SD_DEG,
-                      n_path: int = 60) -> dict:
+                      n_path: int = 200) -> dict:
     """Information of one trial on the (scaled) weights, and its flight in (Mach, alpha_t).
 
     Parameters

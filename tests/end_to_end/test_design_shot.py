@@ -101,3 +101,19 @@ def test_new_mach_shot_ranks_first_and_its_predicted_shrinkage_comes_true(reduce
         assert fitted == pytest.approx(predicted, rel=0.15), n
     # The shot matters: the quadratic Mach terms are determined several times better.
     assert top["targets"]["CD2"]["ratio"] < 0.5 and top["targets"]["Cma2"]["ratio"] < 0.7
+
+
+def test_bad_input_is_refused_with_file_line_and_key(reduced, capsys):
+    _, root = reduced
+    bad = root / "bad.toml"
+    bad.write_text(CANDIDATES.replace('mach0 = [1.3]', 'mach0 = [1.3]\nspin = 2.0'))
+    out = root / "never"
+    assert main(["design", str(root / "campaign"), "--candidates", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:23: candidates.0.spin: unknown key" in err and not out.exists()
+    assert main(["design", str(root / "campaign"), "--candidates", str(root / "candidates.toml"), "--targets", "Cxx@2",
+                 "--out", str(out), "--scheduler", "none"]) == 2
+    assert "--targets" in capsys.readouterr().err
+    assert main(["design", str(root / "campaign"), "--candidates", str(root / "candidates.toml"), "--out", str(out),
+                 "--scheduler", "my laptop"]) == 2
+    assert "--scheduler: must be 'local', 'none' or a scheduler address" in capsys.readouterr().err

@@ -231,3 +231,45 @@ def test_posterior_draws_are_read_and_scores_averaged_over_them(tmp_path, short_
     assert doc["ranking"][0]["targets"]["Cma1"]["ratio"] < doc["ranking"][1]["targets"]["Cma1"]["ratio"] < 1.0
     with pytest.raises(InputError, match="posterior.nc: file is missing"):
         estimate_from_posterior(short_campaign, tmp_path, draws=3)
+
+
+def test_space_probe_larger_sabot_angle_ranks_first_for_the_incidence_terms_of_cmq(space_probe_plan, tmp_path):
+    from bayesaero.design import run_design
+
+    trials = tuple(dataclasses.replace(t, duration_s=0.3, magnetometer_rate_hz=2000.0)
+                   for t in space_probe_plan.trials if t.id in ("case1", "case3"))
+    campaign = simulate(dataclasses.replace(space_probe_plan, trials=trials, path=None), seed=0)
+    cand = write(tmp_path, """
+[defaults]
+model = "B1"
+mach0 = 2.0
+p0_rad_s = 20.0
+duration_s = 0.3
+radar_rate_hz = 500.0
+magnetometer_rate_hz = 2000.0
+noise_radar_m_s = 0.3
+noise_magnetometer = 1.0e-7
+[[candidates]]
+id = "sabot"
+combine = "zip"
+sabot_alpha_deg = [3.0, 6.0]
+alpha0_deg = [2.5, 5.0]
+beta0_deg = [2.0, 4.0]
+[[candidates]]
+id = "mach"
+mach0 = 2.5
+alpha0_deg = 2.5
+beta0_deg = 2.0
+""")
+    weights = ["CD0", "CD1", "CD2", "Cma0", "Cma1", "Cma2", "Cmq0", "Cmq1", "Cmq2", "Cmq3", "Cmq4", "Da"]
+    doc = run_design(campaign, cand, tmp_path / "out", parameters=weights, targets=["Cmq3,Cmq4,Da"],
+                     scheduler="none", progress=False, report=False)
+    big = "sabot[sabot_alpha_deg=6,alpha0_deg=5,beta0_deg=4]"
+    assert doc["ranking"][0]["id"] == big
+    rows = {r["id"]: r for r in doc["ranking"]}
+    for t in ("Cmq3", "Cmq4", "Da"):
+        assert rows[big]["targets"][t]["ratio"] == min(r["targets"][t]["ratio"] for r in rows.values()), t
+    # Da acts above alpha_t = 10 deg: only the larger sabot angle reaches it, the others add nothing.
+    assert rows[big]["alpha_t_max_deg"] > 10.0 > max(doc["paths"][t]["alpha_t_max_deg"] for t in ("case1", "case3"))
+    assert rows[big]["targets"]["Da"]["ratio"] < 0.9
+    assert rows["mach"]["targets"]["Da"]["ratio"] == pytest.approx(1.0)

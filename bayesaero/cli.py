@@ -358,6 +358,16 @@ def _output_options(p: argparse.ArgumentParser, what: str = "folder to write") -
 
 def _design_parser(sub) -> None:
     """``bayesaero design``: which shots to fire next."""
+
+    def positive_number(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+        return value
+
     p = sub.add_parser("design", help="experiment design: rank candidate shots by the information they add",
                        description="Simulate every candidate shot (grids allowed) at the current estimate, score it "
                                    "by the Fisher information it adds to the campaign (D, A, predicted sd of targets; "
@@ -378,7 +388,7 @@ def _design_parser(sub) -> None:
     p.add_argument("--criterion", choices=["D", "A", "targets"], default=None,
                    help="ranking (default: targets when --targets is given, else D)")
     p.add_argument("--draws", type=positive_int, default=20, help="posterior draws to average over (default 20)")
-    p.add_argument("--prior-sd", dest="prior_sd", type=float, default=10.0,
+    p.add_argument("--prior-sd", dest="prior_sd", type=positive_number, default=10.0,
                    help="prior sd of every weight relative to its size (default 10: keeps the criteria finite "
                         "without changing the sd of a determined weight)")
     p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "

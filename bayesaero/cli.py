@@ -223,8 +223,9 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from .design import load_candidates, run_design
+    from .design import load_candidates
     from .parallel import check_scheduler
+    from .pipeline import run_design_job
 
     campaign = _load(args.campaign)  # bad input is refused before --out is touched
     load_candidates(args.candidates, campaign)
@@ -234,7 +235,7 @@ def cmd_design(args: argparse.Namespace) -> int:
                 "criterion": args.criterion, "draws": args.draws, "prior_sd": args.prior_sd}
     command = _command(args)
     doc = _resumable(args, "design", settings, None, "design.json", "scored trials and candidates",
-                     lambda: run_design(campaign, args.candidates, Path(args.out), fit=args.fit, posterior=args.posterior,
+                     lambda: run_design_job(campaign, args.candidates, Path(args.out), fit=args.fit, posterior=args.posterior,
                                         parameters=_names(args.parameters), targets=args.targets, n=args.n,
                                         criterion=args.criterion, draws=args.draws, prior_sd=args.prior_sd,
                                         scheduler=args.scheduler, workers=args.workers, command=command))

@@ -298,6 +298,21 @@ def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder:
     return path if json.loads(path.read_text()).get("converged") else None
 
 
+def run_design_job(campaign: Campaign | str | os.PathLike, candidates: str | os.PathLike, out_dir: str | os.PathLike,
+                   **kwargs: Any) -> dict:
+    """:func:`bayesaero.design.run_design`, then its page and figure (``report.html``, ``coverage.png``).
+
+    ``kwargs`` go to ``run_design``. The design document is written before the figures,
+    so a failing figure never loses the scores.
+    """
+    from .design import run_design
+    from .report.design import write_design_report
+
+    doc = run_design(campaign, candidates, out_dir, **kwargs)
+    write_design_report(doc, Path(out_dir))
+    return doc
+
+
 def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.PathLike, out_dir: str | os.PathLike, *,
                     cores: int | None = None, command: str | None = None, plots: bool = True,
                     progress=None) -> dict:

@@ -19,9 +19,9 @@ flat JSON object::
 Re-running the command with the same seed and the same package versions gives the same
 numbers (only ``created`` differs).
 
-Layering: this module imports only the standard library (and ``bayesaero.__version__``,
-lazily), so that every layer may use it. Package versions are read from the installed
-distributions' metadata; nothing is imported to learn its version.
+Layering: this module imports only the standard library, so that every layer may use it.
+Package versions, bayesaero's included, are read from the installed distributions'
+metadata; nothing is imported to learn its version.
 """
 
 from __future__ import annotations
@@ -100,9 +100,7 @@ def provenance(command: str | None = None, seed: int | None = None, **extra: Any
     ValueError
         When ``extra`` names a standard key.
     """
-    from . import __version__
-
-    record: dict[str, Any] = {"bayesaero": __version__, "python": platform.python_version()}
+    record: dict[str, Any] = {"bayesaero": package_version("bayesaero"), "python": platform.python_version()}
     record.update({name: package_version(name) for name in PACKAGES})
     record.update({
         "platform": platform.platform(), "machine": platform.machine(),

@@ -131,7 +131,7 @@ def timing(work: Path, workers: int) -> dict:
     for sched, k in (("none", 1), ("local", workers)):
         t = time.perf_counter()
         doc = run_design(campaign, cand_file, work / f"timing-{sched}", targets=MACH_TERMS, scheduler=sched,
-                         workers=k, progress=False, report=False)
+                         workers=k, progress=False)
         out[sched] = {"workers": k, "wall_s": time.perf_counter() - t, "n_candidates": doc["timing"]["n_candidates"],
                       "n_existing_trials": len(doc["existing"]["trials"]),
                       "per_candidate_s_mean": doc["timing"]["per_candidate_s_mean"]}

@@ -281,9 +281,12 @@ def run_design(
     parameters: Sequence[str] | None = None, targets: Sequence[str] | str | None = None, n: int = 3,
     criterion: str | None = None, draws: int = 20, prior_sd: float = PRIOR_SD, launch_sd_deg: float = LAUNCH_SD_DEG,
     scheduler: str = "local", workers: int | None = None, progress: bool | Callable[[str], None] = True,
-    command: str | None = None, report: bool = True,
+    command: str | None = None,
 ) -> dict:
-    """Score candidate shots, pick the best ``n`` greedily, write ``design.json`` (+ report).
+    """Score candidate shots, pick the best ``n`` greedily, write ``design.json``.
+
+    The page and figure (``report.html``, ``coverage.png``) are the report layer's:
+    :func:`bayesaero.pipeline.run_design_job` writes both.
 
     Parameters
     ----------
@@ -434,8 +437,4 @@ def run_design(
     doc = jsonable(doc)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / FILE_NAME, json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    if report:
-        from .report import write_design_report
-
-        write_design_report(doc, out)
     return doc

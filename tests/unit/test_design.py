@@ -225,7 +225,7 @@ def test_posterior_draws_are_read_and_scores_averaged_over_them(tmp_path, short_
     np.testing.assert_allclose(est.values, flat[[0, 4, 7]])  # evenly spread over both chains
     cand = write(tmp_path, DEFAULTS + '[[candidates]]\nid = "m"\nmach0 = [1.3, 2.6]\n')
     doc = run_design(short_campaign, cand, tmp_path / "out", posterior=tmp_path / "post", draws=3, targets=["Cma1"],
-                     scheduler="none", progress=False, report=False)
+                     scheduler="none", progress=False)
     assert doc["n_draws"] == 3 and doc["weights"] == free and doc["estimate"].startswith("posterior")
     assert [r["tumble_fraction"] for r in doc["ranking"]] == [0.0, 0.0]
     assert doc["ranking"][0]["targets"]["Cma1"]["ratio"] < doc["ranking"][1]["targets"]["Cma1"]["ratio"] < 1.0
@@ -263,7 +263,7 @@ beta0_deg = 2.0
 """)
     weights = ["CD0", "CD1", "CD2", "Cma0", "Cma1", "Cma2", "Cmq0", "Cmq1", "Cmq2", "Cmq3", "Cmq4", "Da"]
     doc = run_design(campaign, cand, tmp_path / "out", parameters=weights, targets=["Cmq3,Cmq4,Da"],
-                     scheduler="none", progress=False, report=False)
+                     scheduler="none", progress=False)
     big = "sabot[sabot_alpha_deg=6,alpha0_deg=5,beta0_deg=4]"
     assert doc["ranking"][0]["id"] == big
     rows = {r["id"]: r for r in doc["ranking"]}

@@ -15,8 +15,8 @@ from typing import Any, Mapping
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..report.flight import save_figure_atomic
-from ..report.html import page, table
+from .flight import save_figure_atomic
+from .html import page, table
 from ..tomlfile import write_text_atomic
 
 FIGURE = "coverage.png"

@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 from typing import Iterator
 
-from .bayes.sample import truth_coverage
+from .bayes.summary import truth_coverage
 from .campaign import load_campaign, write_campaign
 from .pipeline import run_fit, run_identifiability, run_sample
 from .predict import predict, predicted_campaign, truth_states

@@ -264,6 +264,7 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
         write_json(out / "diagnostics.json", diag)
     if plots:
         from .bayes.priors import FlightEnvelope, envelopes
+        from .bayes.summary import coefficient_bands
         from .report.posterior import write_posterior_figures
 
         # Computed by sample() already (the subset condition numbers are the costly part).
@@ -273,8 +274,9 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
         if "posterior_predictive" in tree.children:
             check = predictive_check(tree["posterior_predictive"].to_dataset(), tree["observed_data"].to_dataset())
         truth = campaign.truth.vector if getattr(campaign, "truth", None) is not None else None
-        figs = write_posterior_figures(ident, out / "figures", tree=tree, aero=campaign.vehicle.aero,
-                                       envelope=envs.get("Cmq"), truth=truth, predictive=check)
+        aero = campaign.vehicle.aero
+        bands = coefficient_bands(tree, aero, envelope=envs.get("Cmq"), truth=truth) if "Cmq" in aero.tables else None
+        figs = write_posterior_figures(ident, out / "figures", cmq_bands=bands, predictive=check)
         from .report.html import posterior_index
         from .tomlfile import write_text_atomic
 
@@ -318,7 +320,8 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
 
     from .bayes.laplace import laplace
     from .bayes.model import build_model
-    from .bayes.sample import estimates, sample, write_json
+    from .bayes.sample import sample, write_json
+    from .bayes.summary import estimates
     from .bayes.sweep import compare, load_sweep, model_options
     from .provenance import provenance
 
@@ -353,10 +356,10 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
                    cores=cores, provenance=prov, **opts)
             est = json.loads((vdir / "estimates.json").read_text())
         else:
-            model = build_model(campaign, init=init, **opts)
-            tree = laplace(model, draws=sw.draws, seed=sw.seed)
-            est = estimates(model, tree, aero=campaign.vehicle.aero) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
-                                            "optimizer": tree.attrs["optimizer"], "provenance": prov}
+            campaign_model = build_model(campaign, init=init, **opts)
+            tree = laplace(campaign_model, draws=sw.draws, seed=sw.seed)
+            est = estimates(campaign_model, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
+                                                     "optimizer": tree.attrs["optimizer"], "provenance": prov}
             vdir.mkdir(parents=True, exist_ok=True)
             write_json(vdir / "estimates.json", est)
         timing[v.name] = time.perf_counter() - t0

@@ -6,7 +6,7 @@ gradient (the engine's sensitivities); the Hessian there comes from central diff
 of that gradient (the engine gives no second derivatives). Draws of ``N(map, -H^-1)`` are
 pushed through the model's deterministics, so the result has the posterior group layout
 of NUTS (``aero``, ``x0``, hierarchy and noise variables, one chain) and every summary of
-:mod:`.sample` and :mod:`.posterior` applies.
+:mod:`.draws`, :mod:`.summary` and :mod:`.posterior` applies.
 
 It costs about ``2 n + 100`` gradient evaluations (n unconstrained dimensions: ~3 s for
 the built-in Basic Finner campaign) instead of thousands of NUTS steps, and is exact for a
@@ -17,20 +17,23 @@ the posterior presses against) use NUTS.
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import numpy as np
+import pymc as pm
 import xarray as xr
+
+from .draws import prior_group, with_pooling_scales
+from .model import CampaignModel
 
 
 class LaplaceError(RuntimeError):
     """The posterior mode could not be found or its Hessian is not negative definite."""
 
 
-def _ravel(model):
+def _ravel(pymc_model: pm.Model):
     """Value variables of the model and (ravel, unravel) between point dicts and vectors."""
-    point = model.initial_point()
-    names = [v.name for v in model.value_vars]
+    point = pymc_model.initial_point()
+    names = [v.name for v in pymc_model.value_vars]
     shapes = [np.shape(point[n]) for n in names]
     sizes = [int(np.prod(s)) for s in shapes]
 
@@ -47,13 +50,13 @@ def _ravel(model):
     return point, ravel, unravel
 
 
-def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, max_iter: int = 500,
-            prior_draws: int = 0) -> xr.DataTree:
-    """Laplace approximation of a model built by :func:`~bayesaero.bayes.build_model`.
+def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
+                 max_iter: int = 500) -> xr.DataTree:
+    """Laplace approximation of any PyMC model: its free variables and deterministics.
 
     Parameters
     ----------
-    model : pm.Model
+    pymc_model : pm.Model
     draws : int
         Draws from the Gaussian approximation (one chain).
     seed : int
@@ -62,17 +65,13 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
         (whitened: unit scale).
     max_iter : int
         L-BFGS-B iterations.
-    prior_draws : int
-        With a model of :func:`~bayesaero.bayes.build_model`, also this many draws of the
-        weights and initial states from their priors (group ``prior``, for the posterior
-        contraction).
 
     Returns
     -------
     xarray.DataTree
-        Groups ``posterior`` (chain 0, ``draws`` draws), ``sample_stats`` (``lp``) and
-        ``prior`` when asked; attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
-        ``optimizer`` (scipy's message).
+        Groups ``posterior`` (chain 0, ``draws`` draws) and ``sample_stats`` (``lp``);
+        attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
+        ``optimizer`` (scipy's message), ``smallest_curvature``.
 
     Raises
     ------
@@ -82,9 +81,9 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
     from scipy.optimize import minimize
 
     t0 = time.perf_counter()
-    point, ravel, unravel = _ravel(model)
-    logp = model.compile_logp()
-    dlogp = model.compile_dlogp()
+    point, ravel, unravel = _ravel(pymc_model)
+    logp = pymc_model.compile_logp()
+    dlogp = pymc_model.compile_dlogp()
     n_grad = 0
 
     def f(x):
@@ -115,8 +114,8 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
                            "the posterior is not Gaussian there; use NUTS")
     rng = np.random.default_rng(seed)
     samples = x[None, :] + ((V / np.sqrt(w)) @ rng.standard_normal((n, draws))).T
-    names = [v.name for v in model.value_vars]
-    outs = list(model.free_RVs) + list(model.deterministics)
+    names = [v.name for v in pymc_model.value_vars]
+    outs = list(pymc_model.free_RVs) + list(pymc_model.deterministics)
     seen, keep = set(), []
     for v in outs:
         if v.name not in seen:
@@ -124,16 +123,16 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
             keep.append(v)
     import pytensor
 
-    fn = pytensor.function(model.value_vars, model.replace_rvs_by_values(keep), on_unused_input="ignore")
+    fn = pytensor.function(pymc_model.value_vars, pymc_model.replace_rvs_by_values(keep), on_unused_input="ignore")
     vals = []
     for s in samples:
         draw = unravel(s)
         vals.append(fn(*[draw[k] for k in names]))
-    coords = {k: list(v) for k, v in model.coords.items()}
+    coords = {k: list(v) for k, v in pymc_model.coords.items()}
     data = {}
     for j, v in enumerate(keep):
         arr = np.stack([np.asarray(r[j]) for r in vals])[None]
-        dims = ("chain", "draw") + tuple(model.named_vars_to_dims.get(v.name, ()))
+        dims = ("chain", "draw") + tuple(pymc_model.named_vars_to_dims.get(v.name, ()))
         if len(dims) != arr.ndim:
             dims = ("chain", "draw") + tuple(f"{v.name}_dim_{i}" for i in range(arr.ndim - 2))
         data[v.name] = (dims, arr)
@@ -141,14 +140,42 @@ def laplace(model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4, m
                                     **{k: c for k, c in coords.items() if c is not None}})
     stats = xr.Dataset({"lp": (("chain", "draw"), np.full((1, draws), -res.fun))}, coords={"chain": [0],
                                                                                           "draw": np.arange(draws)})
-    from .sample import _prior_group, with_pooling_scales
-
-    post = with_pooling_scales(model, post, seed)
-    tree = xr.DataTree.from_dict({"posterior": post, "sample_stats": stats,
-                                  **({"prior": _prior_group(model, prior_draws, seed)} if prior_draws else {})})
+    tree = xr.DataTree.from_dict({"posterior": post, "sample_stats": stats})
     tree.attrs.update(method="laplace", map_logp=float(-res.fun), n_gradient=n_grad, optimizer=str(res.message),
                       wall_time_s=time.perf_counter() - t0, smallest_curvature=float(w.min()))
     return tree
 
 
-__all__ = ["LaplaceError", "laplace"]
+def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
+            max_iter: int = 500, prior_draws: int = 0) -> xr.DataTree:
+    """Laplace approximation of a campaign model built by :func:`~bayesaero.bayes.build_model`.
+
+    :func:`laplace_pymc` of its PyMC model, with the pooling scales drawn from their
+    conditional (``tau_<p>``, :func:`.draws.with_pooling_scales`), so every summary of
+    :mod:`.summary` applies as to a NUTS posterior.
+
+    Parameters
+    ----------
+    campaign_model : CampaignModel
+    draws, seed, fd_step, max_iter
+        As :func:`laplace_pymc`.
+    prior_draws : int
+        Also this many draws of the weights and initial states from their priors (group
+        ``prior``, for the posterior contraction).
+
+    Returns
+    -------
+    xarray.DataTree
+        :func:`laplace_pymc`'s tree, the posterior with ``tau_<p>``, and ``prior`` when asked.
+    """
+    tree = laplace_pymc(campaign_model.pymc_model, draws=draws, seed=seed, fd_step=fd_step, max_iter=max_iter)
+    groups = {name: tree[name].to_dataset() for name in tree.children}
+    groups["posterior"] = with_pooling_scales(campaign_model, groups["posterior"], seed)
+    if prior_draws:
+        groups["prior"] = prior_group(campaign_model, prior_draws, seed)
+    out = xr.DataTree.from_dict(groups)
+    out.attrs.update(tree.attrs)
+    return out
+
+
+__all__ = ["LaplaceError", "laplace", "laplace_pymc"]

@@ -39,24 +39,35 @@ Their k orthonormal coordinates are ``c ~ N(0, tau^2 I)`` with a learned pooling
 contrasts and their scale, and tau is drawn afterwards from its exact conditional
 ``tau^2 | c ~ InverseGamma((nu + k)/2, (nu s^2 + |c|^2)/2)`` (:func:`pooling_scale_draws`):
 the same joint posterior, without the neck that gave the centred form its divergences.
+
+Words. :func:`build_model` returns a :class:`CampaignModel` (in code ``campaign_model``):
+the PyMC model (``pymc_model``) with everything sampling and the summaries of its draws
+need. A mass-property set (``trial.model``, :class:`~bayesaero.vehicle.MassProperties`)
+is what the thesis calls a model (B2, C2, ...); it keeps that name only as the ``model``
+dimension of the outputs (``dev_<p>``, ``per_model`` in ``estimates.json``).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pymc as pm
 import pytensor.tensor as pt
 
+from ..aero import AeroDescription
 from ..dynamics import INITIAL_STATE_NAMES, euler_to_dcm_EB
 from ..engine import RK4, solve
 from .op import SIGMA_COLUMNS, CampaignLogLik, TrialData, build_trial_data
 from .priors import AeroPrior, Envelope, FlightEnvelope, StatePrior, aero_prior, envelopes, x0_prior
+
+if TYPE_CHECKING:
+    from ..campaign import Campaign
+    from ..vehicle import MassProperties, Vehicle
 
 #: Revision of the model's formulas, part of every chain checkpoint's fingerprint: raise it
 #: when a change of this module changes the density, so that no chain of the old model is
@@ -79,36 +90,61 @@ TAU_RELATIVE = 0.05
 POOLING_NU = 4.0
 
 
-@dataclass
-class ModelInfo:
-    """What :func:`build_model` decided, kept for sampling and reporting.
+@dataclass(frozen=True, eq=False)
+class CampaignModel:
+    """The Bayesian multiple fit of one campaign as built: the PyMC model and what
+    sampling and every summary of its draws need (returned by :func:`build_model`).
+
+    The post-processing of draws (:mod:`.draws`, :mod:`.summary`, :mod:`.predictive`,
+    :mod:`.laplace`) are functions of this object and the draws. Identity equality
+    (``eq=False``): two builds of the same campaign are two models.
 
     Attributes
     ----------
+    pymc_model : pm.Model
+        Coords ``trial``, ``parameter`` (all weights), ``free_parameter``, ``state``,
+        ``channel``, ``model`` (mass-property sets), ``latent``; ``contrast_<p>`` per
+        pooled weight.
+    aero : AeroDescription
+        The vehicle's aerodynamic description (order of ``parameter``).
     parameter_names, free : tuple of str
         All weights, and the sampled ones.
     fixed : dict
         Values of the weights that are not sampled.
     trial_ids : tuple of str
     center_aero, scale_aero : ndarray (n_free,)
+        Start point and marginal scale of the sampled weights (units of each weight).
     center_x0, scale_x0 : ndarray (n_trial, 9)
+        Start point and scale of the initial states (SI, rad).
     aero_prior : AeroPrior
         Over the free weights.
-    x0_priors : list of StatePrior
-    trials : list of TrialData
+    x0_priors : tuple of StatePrior
+    trials : tuple of TrialData
     op : CampaignLogLik
+        The engine likelihood as a pytensor Op.
     sigma : ndarray (n_trial, 4) or None
         Fixed noise scales (None when estimated).
-    envelopes : list of Envelope
+    envelopes : tuple of Envelope
+        Imposed envelopes (empty with ``envelope=False``).
     hierarchy : dict
-        Parameter -> model index per trial (empty without hierarchy).
-    hierarchy_basis : dict
-        Parameter -> orthonormal basis (n_model, k) of its deviations.
-    tau_scale : dict
-        Parameter -> scale ``s`` of its pooling prior (:data:`POOLING_NU`).
+        Pooled weight -> mass-property set index per trial (empty without hierarchy).
+    mass_property_names : tuple of str
+        The campaign's mass-property sets (the thesis's models B2, C2, ...), order of the
+        ``model`` dim.
     start_source : str
+    likelihood : {"normal", "student_t"}
+    hierarchy_basis : dict
+        Pooled weight -> orthonormal basis (n_mass_property_sets, k) of its deviations.
+    tau_scale : dict
+        Pooled weight -> scale ``s`` of its pooling prior (:data:`POOLING_NU`).
+    launch_direction : ndarray (n_trial, 2)
+        Gun elevation and azimuth per trial, rad.
+    nominal_sigma : ndarray (n_trial, 4)
+        Known or default noise scales (radar m/s, magnetometer per axis).
     """
 
+    pymc_model: pm.Model
+    aero: AeroDescription
     parameter_names: tuple[str, ...]
     free: tuple[str, ...]
     fixed: dict[str, float]
@@ -118,22 +154,24 @@ class ModelInfo:
     center_x0: np.ndarray
     scale_x0: np.ndarray
     aero_prior: AeroPrior
-    x0_priors: list[StatePrior]
-    trials: list[TrialData]
+    x0_priors: tuple[StatePrior, ...]
+    trials: tuple[TrialData, ...]
     op: CampaignLogLik
     sigma: np.ndarray | None
-    envelopes: list[Envelope]
-    hierarchy: dict[str, list[int]] = field(default_factory=dict)
-    model_names: tuple[str, ...] = ()
-    start_source: str = ""
-    likelihood: str = "normal"
-    hierarchy_basis: dict[str, np.ndarray] = field(default_factory=dict)
-    tau_scale: dict[str, float] = field(default_factory=dict)
-    launch_direction: np.ndarray | None = None
-    nominal_sigma: np.ndarray | None = None
+    envelopes: tuple[Envelope, ...]
+    hierarchy: dict[str, tuple[int, ...]]
+    mass_property_names: tuple[str, ...]
+    start_source: str
+    likelihood: str
+    hierarchy_basis: dict[str, np.ndarray]
+    tau_scale: dict[str, float]
+    launch_direction: np.ndarray
+    nominal_sigma: np.ndarray
 
-
-_INFO: dict[int, ModelInfo] = {}
+    @property
+    def free_index(self) -> list[int]:
+        """Positions of the sampled weights in ``parameter_names``."""
+        return [self.parameter_names.index(p) for p in self.free]
 
 #: 1-sigma of the launch direction (flight-path elevation and azimuth) about the gun's
 #: elevation and azimuth, rad: the jump of a fin-stabilized projectile is a fraction of a degree.
@@ -165,29 +203,30 @@ def _direction_precision(x0: np.ndarray) -> np.ndarray:
     return J.T @ J / LAUNCH_DIRECTION_SD**2
 
 
-def hierarchy_basis(models: Sequence, parameter: str, vehicle, shared: np.ndarray | None = None) -> np.ndarray:
-    """Orthonormal basis (n_model, k) of the per-model deviations of ``parameter``.
+def hierarchy_basis(mass_properties: Sequence[MassProperties], parameter: str, vehicle: Vehicle,
+                    shared: np.ndarray | None = None) -> np.ndarray:
+    """Orthonormal basis (n_set, k) of the per-model deviations of ``parameter``, one row per mass-property set.
 
-    Deviations sum to zero over the models (the shared weight is their mean, not a
+    Deviations sum to zero over the sets (the shared weight is their mean, not a
     second, unidentified copy of it). Those of ``Cma0`` are also orthogonal to the
-    models' c.g. offsets: a deviation that grows with the c.g. offset is exactly the
+    sets' c.g. offsets: a deviation that grows with the c.g. offset is exactly the
     c.g. transfer ``CNa (Xcg - Xref)/d``, and letting the hierarchy absorb it would take
-    CNa away from the two-c.g. campaign (eq. 4.3). With two models at two c.g.
+    CNa away from the two-c.g. campaign (eq. 4.3). With two sets at two c.g.
     positions Cma0 therefore gets no deviation (k = 0).
 
-    ``shared`` (n_model, k), optional: further per-model patterns that shared weights
+    ``shared`` (n_set, k), optional: further per-set patterns that shared weights
     already produce, removed from the deviations too. :func:`build_model` passes the
-    models' mean Mach terms (``M*``, ``M*^2`` of the free Mach weights of the
-    coefficient, over each model's trials): when the models were flown at different Mach
+    sets' mean Mach terms (``M*``, ``M*^2`` of the free Mach weights of the
+    coefficient, over each set's trials): when the sets were flown at different Mach
     numbers (Basic Finner: B2 at Mach 2.6, D2 at 1.8), a deviation that follows the
-    models' Mach is the Mach slope's job, and leaving it to the hierarchy lets the
+    sets' Mach is the Mach slope's job, and leaving it to the hierarchy lets the
     deviations absorb the shared Mach terms (the full-campaign posterior had a B2-D2 Cma0
     deviation of 6 sd and Cma1/Cmq1 many sd off although the truth has no deviation).
     """
-    m = len(models)
+    m = len(mass_properties)
     A = [np.ones(m)]
     if parameter.startswith("Cma"):
-        dx = np.array([(mo.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / mo.diameter_m for mo in models])
+        dx = np.array([(mp.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / mp.diameter_m for mp in mass_properties])
         A.append(dx)
     if shared is not None:
         shared = np.asarray(shared, float).reshape(m, -1)
@@ -223,11 +262,6 @@ def pooling_scale_draws(c: np.ndarray, scale: float, rng: np.random.Generator) -
     shape_ = 0.5 * (POOLING_NU + c.shape[-1])
     rate = 0.5 * (POOLING_NU * scale**2 + (c**2).sum(axis=-1))
     return np.sqrt(rate / rng.gamma(shape_, 1.0, size=rate.shape))
-
-
-def model_info(model: pm.Model) -> ModelInfo:
-    """The :class:`ModelInfo` of a model built by :func:`build_model`."""
-    return _INFO[id(model)]
 
 
 def read_init(init: str | Path | Mapping[str, Any] | None) -> dict | None:
@@ -274,8 +308,8 @@ def read_init(init: str | Path | Mapping[str, Any] | None) -> dict | None:
     return doc
 
 
-def laplace_covariance(trials: Sequence[TrialData], aero, values: np.ndarray, x0: np.ndarray, sigma: np.ndarray,
-                       free_idx: np.ndarray, prior_prec_aero: np.ndarray, x0_sd: np.ndarray,
+def laplace_covariance(trials: Sequence[TrialData], aero: AeroDescription, values: np.ndarray, x0: np.ndarray,
+                       sigma: np.ndarray, free_idx: np.ndarray, prior_prec_aero: np.ndarray, x0_sd: np.ndarray,
                        extra: Sequence[tuple[int, np.ndarray]] = (), extra_sd: Sequence[float] = ()) -> np.ndarray:
     """Gauss-Newton posterior covariance at the start point, order (free weights, extra, x0 per trial).
 
@@ -313,7 +347,7 @@ def laplace_covariance(trials: Sequence[TrialData], aero, values: np.ndarray, x0
 
 
 def build_model(
-    campaign,
+    campaign: Campaign,
     *,
     priors: str | Path | Mapping[str, Any] | AeroPrior | None = "auto",
     likelihood: str = "normal",
@@ -325,8 +359,8 @@ def build_model(
     nu: float = 4.0,
     envelope: bool = True,
     step_s: Mapping[str, float] | None = None,
-) -> pm.Model:
-    """The PyMC model of a campaign.
+) -> CampaignModel:
+    """The Bayesian multiple fit of a campaign: its PyMC model and the decisions behind it.
 
     Parameters
     ----------
@@ -366,9 +400,10 @@ def build_model(
 
     Returns
     -------
-    pm.Model
-        Coords ``trial``, ``parameter`` (all weights), ``free_parameter``, ``state``,
-        ``channel``; :func:`model_info` gives the decisions behind it.
+    CampaignModel
+        ``.pymc_model`` the PyMC model (coords ``trial``, ``parameter`` (all weights),
+        ``free_parameter``, ``state``, ``channel``, ``model``), the rest what sampling
+        and the summaries of its draws need.
     """
     if likelihood not in ("normal", "student_t"):
         raise ValueError(f"likelihood must be 'normal' or 'student_t', got {likelihood!r}")
@@ -438,26 +473,26 @@ def build_model(
     # states (alpha0 with q0, ...) become nearly independent for NUTS.
     # Hierarchy: per-model deviation coordinates (zero-sum, see hierarchy_basis), in the
     # Laplace covariance with their pooling prior scale, sampled inside the whitened vector.
-    models = list(dict.fromkeys(t.model.name for t in trial_list))
-    model_objs = [next(t.model for t in trial_list if t.model.name == mn) for mn in models]
-    model_names = tuple(models)
-    m_idx = np.array([models.index(t.model.name) for t in trial_list])
+    # Mass-property sets (trial.model, the thesis's models B2, C2, ...) in order of appearance.
+    set_names = tuple(dict.fromkeys(t.model.name for t in trial_list))
+    mass_properties = [next(t.model for t in trial_list if t.model.name == mn) for mn in set_names]
+    m_idx = np.array([set_names.index(t.model.name) for t in trial_list])
     hier, bases, tau_scale = {}, {}, {}
     extra, extra_sd = [], []
-    if hierarchical and len(model_names) >= 2:
+    if hierarchical and len(set_names) >= 2:
         for n in HIERARCHICAL_PARAMETERS:
             if n not in free:
                 continue
             coef = n[:-1]
             mref = aero.tables[coef].mach_ref if coef in aero.tables else 0.0
             mstar = np.array([t.launch.mach0 - mref for t in trial_list])
-            shared = [np.array([np.mean(mstar[m_idx == k] ** p) for k in range(len(models))])
+            shared = [np.array([np.mean(mstar[m_idx == k] ** p) for k in range(len(set_names))])
                       for p in (1, 2) if f"{coef}{p}" in free]
-            B = hierarchy_basis(model_objs, n, vehicle, np.array(shared).T if shared else None)
+            B = hierarchy_basis(mass_properties, n, vehicle, np.array(shared).T if shared else None)
             if B.shape[1] == 0:
                 continue
             j = names.index(n)
-            hier[n] = m_idx.tolist()
+            hier[n] = tuple(m_idx.tolist())
             bases[n] = B
             tau_scale[n] = TAU_RELATIVE * max(abs(values[j]), 1e-3)
             for k in range(B.shape[1]):
@@ -483,11 +518,11 @@ def build_model(
     envs = envelopes(vehicle, env) if envelope else []
 
     coords = {"trial": list(tids), "parameter": list(names), "free_parameter": list(free),
-              "state": list(INITIAL_STATE_NAMES), "channel": list(SIGMA_COLUMNS), "model": list(model_names),
+              "state": list(INITIAL_STATE_NAMES), "channel": list(SIGMA_COLUMNS), "model": list(set_names),
               "latent": [f"z{i}" for i in range(len(free) + n_c + 9 * len(tids))]}
     for n, B in bases.items():
         coords[f"contrast_{n}"] = list(range(B.shape[1]))
-    with pm.Model(coords=coords) as model:
+    with pm.Model(coords=coords) as pymc_model:
         z = pm.Flat("z", dims="latent")
         phys = pt.as_tensor(center) + pt.dot(pt.as_tensor(L), z)
         theta_free = phys[:n_f]
@@ -531,10 +566,11 @@ def build_model(
                          # log sigmoid(u) = -softplus(-u) (pytensor has no log_sigmoid)
                          -(pt.softplus((e.lower - C) / s) + pt.softplus((C - e.upper) / s)).sum())
 
-    _INFO[id(model)] = ModelInfo(
-        parameter_names=names, free=free, fixed={n: float(values[j]) for j, n in enumerate(names) if n not in free},
+    return CampaignModel(
+        pymc_model=pymc_model, aero=aero, parameter_names=names, free=free,
+        fixed={n: float(values[j]) for j, n in enumerate(names) if n not in free},
         trial_ids=tids, center_aero=values[free_idx].copy(), scale_aero=scale_a, center_x0=x0, scale_x0=scale_x,
-        aero_prior=prior, x0_priors=xps, trials=trials, op=op, sigma=None if estimate_noise else nominal_sigma,
-        envelopes=envs, hierarchy=hier, hierarchy_basis=bases, tau_scale=tau_scale, launch_direction=gun,
-        nominal_sigma=nominal_sigma, model_names=model_names, start_source=source, likelihood=likelihood)
-    return model
+        aero_prior=prior, x0_priors=tuple(xps), trials=tuple(trials), op=op,
+        sigma=None if estimate_noise else nominal_sigma, envelopes=tuple(envs), hierarchy=hier,
+        hierarchy_basis=bases, tau_scale=tau_scale, launch_direction=gun, nominal_sigma=nominal_sigma,
+        mass_property_names=set_names, start_source=source, likelihood=likelihood)

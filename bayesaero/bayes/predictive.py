@@ -22,7 +22,8 @@ import numpy as np
 import xarray as xr
 
 from ..engine import RK4, solve
-from .model import model_info
+from .draws import noise_scales, per_trial_values
+from .model import CampaignModel
 
 CHANNELS = ("V", "hx", "hy", "hz")
 
@@ -33,17 +34,16 @@ def _draw_indices(n_chain: int, n_draw: int, n_total: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_draw - 1, per_chain).round().astype(int))
 
 
-def posterior_predictive(model, post: xr.Dataset, aero, *, draws: int = 100, seed: int = 0) -> xr.Dataset:
+def posterior_predictive(campaign_model: CampaignModel, post: xr.Dataset, *, draws: int = 100,
+                         seed: int = 0) -> xr.Dataset:
     """Predicted measurements at ``draws`` posterior draws (thinned evenly over every chain).
 
     Parameters
     ----------
-    model : pm.Model
-        Built by :func:`~bayesaero.bayes.build_model`.
+    campaign_model : CampaignModel
+        Built by :func:`~bayesaero.bayes.build_model`; its ``aero`` integrates the trials.
     post : xarray.Dataset
         The posterior group (``aero``, ``x0``, hierarchy deviations, noise scales).
-    aero : AeroDescription
-        The vehicle's aerodynamic description (order of ``parameter``).
     draws : int
         Number of predictive draws in all.
     seed : int
@@ -55,21 +55,15 @@ def posterior_predictive(model, post: xr.Dataset, aero, *, draws: int = 100, see
         ``radar_<trial>`` (m/s) and ``magnetometer_<trial>`` (the file's unit and frame),
         dims (chain, draw, time[, axis]).
     """
-    from .sample import _per_trial_values
-
-    info = model_info(model)
-    vals = _per_trial_values(model, post)
+    cm = campaign_model
+    vals = per_trial_values(cm, post)
     x0 = post["x0"].values
     n_chain, n_draw = x0.shape[:2]
     idx = _draw_indices(n_chain, n_draw, draws)
-    if info.sigma is None:
-        sr, sm = post["sigma_radar"].values, post["sigma_magnetometer"].values
-    else:
-        sr = np.broadcast_to(info.sigma[:, 0], (n_chain, n_draw, len(info.trial_ids)))
-        sm = np.broadcast_to(info.sigma[:, 1], (n_chain, n_draw, len(info.trial_ids)))
+    sr, sm = noise_scales(cm, post)
     rng = np.random.default_rng(seed)
     data = {}
-    for i, td in enumerate(info.trials):
+    for i, td in enumerate(cm.trials):
         t = td.case.id
         n_r, n_m = td.case.radar_time.size, td.case.magnetometer_time.size
         v = np.empty((n_chain, idx.size, n_r))
@@ -77,7 +71,7 @@ def posterior_predictive(model, post: xr.Dataset, aero, *, draws: int = 100, see
         solver = RK4(step_s=td.step_s)
         for c in range(n_chain):
             for k, d in enumerate(idx):
-                s = solve(td.case, aero, vals[c, d, i], x0[c, d, i], solver=solver)[t]
+                s = solve(td.case, cm.aero, vals[c, d, i], x0[c, d, i], solver=solver)[t]
                 v[c, k] = s.velocity + sr[c, d, i] * rng.standard_normal(n_r)
                 m[c, k] = s.magnetometer + sm[c, d, i] * rng.standard_normal((n_m, 3))
         data[f"radar_{t}"] = xr.DataArray(v, dims=("chain", "draw", f"radar_time_{t}"),

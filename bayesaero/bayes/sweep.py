@@ -40,10 +40,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError, ProblemCollector
 from ..tomlfile import TomlDocument
+
+if TYPE_CHECKING:
+    from ..campaign import Campaign
 
 METHODS = ("laplace", "nuts")
 TOP_KEYS = ("method", "seed", "draws", "tune", "chains", "baseline", "variant")
@@ -87,7 +90,8 @@ class Sweep:
                               **{k: v.options[k] for k in sorted(v.options)}} for v in self.variants]}
 
 
-def _int(doc, problems, data, key, default, low):
+def _int(doc: TomlDocument, problems: ProblemCollector, data: Mapping[str, Any], key: str, default: int,
+         low: int) -> int:
     v = data.get(key, default)
     if isinstance(v, bool) or not isinstance(v, int) or v < low:
         problems.add(doc.path, f"must be an integer >= {low}", doc.line_of(key), key)
@@ -185,7 +189,7 @@ def load_sweep(path: str | Path) -> Sweep:
     return Sweep(Path(doc.path), tuple(variants), method, seed, draws, tune, chains, baseline)
 
 
-def model_options(variant: Variant, campaign) -> dict[str, Any]:
+def model_options(variant: Variant, campaign: Campaign) -> dict[str, Any]:
     """Keyword arguments of :func:`~bayesaero.bayes.build_model` for one variant.
 
     Raises

@@ -1,9 +1,12 @@
-"""Posterior figures of ``bayesaero sample``: they draw, never compute anything but quantiles.
+"""Posterior figures of ``bayesaero sample``: they draw what the Bayesian layer computed.
 
-Inputs are plain numbers (the ``identifiability`` dict of
-:func:`bayesaero.bayes.posterior.identifiability`, arrays of posterior draws, envelope
-bounds). Figures are :class:`matplotlib.figure.Figure` objects on an Agg canvas (no
-pyplot, no global state).
+Inputs are plain numbers computed in :mod:`bayesaero.bayes` (the ``identifiability`` dict
+of :func:`bayesaero.bayes.posterior.identifiability`, the coefficient bands of
+:func:`bayesaero.bayes.summary.coefficient_bands`, the predictive bands of
+:func:`bayesaero.bayes.predictive.predictive_check`, the comparison of
+:func:`bayesaero.bayes.sweep.compare`); nothing here reads the priors or the model.
+Figures are :class:`matplotlib.figure.Figure` objects on an Agg canvas (no pyplot, no
+global state).
 
 - :func:`plot_posterior_correlation`: heat map of the posterior correlation matrix of
   the sampled weights (diverging colour map, -1 ... 1).
@@ -11,9 +14,7 @@ pyplot, no global state).
   prior-dominated threshold; prior-dominated weights in grey.
 - :func:`plot_cmq_bands`: Cmq over Mach, posterior median with 50 % and 90 % bands
   (and optionally the prior's 90 % band and the truth), with the envelope's lower and
-  upper curves (thesis figure 4.12).
-- :func:`cmq_band_data`: the quantiles behind :func:`plot_cmq_bands`, from a
-  ``posterior.nc`` tree and the vehicle's aerodynamic description.
+  upper curves (thesis figure 4.12), from :func:`bayesaero.bayes.summary.coefficient_bands`.
 
 Artists carry gids for tests: ``"correlation"``, ``"contraction-bars"``,
 ``"contraction-threshold"``, ``"band-90"``, ``"band-50"``, ``"median"``, ``"prior-90"``,
@@ -84,55 +85,12 @@ def plot_contraction(contraction: Mapping[str, float], *, threshold: float = 0.1
     return fig
 
 
-def cmq_band_data(tree, aero, *, mach: Sequence[float] | None = None, alpha_t: float = 0.0,
-                  envelope: Any = None, truth: Any = None, coefficient: str = "Cmq") -> dict[str, Any]:
-    """Quantiles of a coefficient over Mach from the posterior (and prior) draws of ``aero``.
-
-    Parameters
-    ----------
-    tree : DataTree
-        ``posterior.nc`` (groups ``posterior`` and optionally ``prior`` with ``aero``).
-    aero : AeroDescription
-        Gives the design over Mach.
-    mach : sequence, optional
-        Default: 60 points over the envelope's Mach range or 0.5 ... 3.
-    envelope : Envelope, optional
-        :class:`bayesaero.bayes.priors.Envelope`; its bounds at the grid points with the
-        smallest alpha_t are returned as ``lower``/``upper`` curves over its Mach.
-    truth : AeroDescription or vector, optional
-    """
-    from ..bayes.priors import coefficient_design
-
-    if mach is None:
-        mach = np.linspace(float(np.min(envelope.mach)), float(np.max(envelope.mach)), 60) if envelope is not None \
-            else np.linspace(0.5, 3.0, 60)
-    mach = np.asarray(mach, float)
-    G = coefficient_design(aero, coefficient, mach, alpha_t)
-
-    def quantiles(group):
-        a = tree[group]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values
-        return np.quantile(a @ G.T, [0.05, 0.25, 0.5, 0.75, 0.95], axis=0)
-
-    q = quantiles("posterior")
-    out = {"coefficient": coefficient, "mach": mach, "alpha_t": alpha_t, "q05": q[0], "q25": q[1], "q50": q[2],
-           "q75": q[3], "q95": q[4]}
-    if "prior" in tree.children:
-        qp = quantiles("prior")
-        out["prior_q05"], out["prior_q95"] = qp[0], qp[4]
-    if truth is not None:
-        tv = np.asarray(getattr(truth, "vector", truth), float)
-        out["truth"] = G @ tv
-    if envelope is not None:
-        sel = np.isclose(envelope.alpha_t, np.min(envelope.alpha_t))
-        order = np.argsort(envelope.mach[sel])
-        out["envelope_mach"] = envelope.mach[sel][order]
-        out["lower"] = envelope.lower[sel][order]
-        out["upper"] = envelope.upper[sel][order]
-    return out
-
-
 def plot_cmq_bands(data: Mapping[str, Any], *, figsize=(6.5, 4.0)) -> Figure:
-    """Posterior bands of Cmq over Mach with the envelope (output of :func:`cmq_band_data`)."""
+    """Posterior bands of Cmq over Mach with the envelope.
+
+    ``data``: :func:`bayesaero.bayes.summary.coefficient_bands` (quantiles over Mach, prior
+    band, truth, envelope curves).
+    """
     fig = _figure(figsize)
     ax = fig.add_subplot()
     m = np.asarray(data["mach"], float)
@@ -180,8 +138,8 @@ def plot_predictive_bands(bands: Mapping[str, Mapping[str, Any]], *, trial: str 
     return fig
 
 
-def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *, tree=None, aero=None,
-                            envelope: Any = None, truth: Any = None,
+def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *,
+                            cmq_bands: Mapping[str, Any] | None = None,
                             predictive: Mapping[str, Any] | None = None, dpi: float = 120.0) -> list[Path]:
     """Correlation heat map, contraction bars, Cmq bands and predictive bands as PNGs in ``out_dir``.
 
@@ -189,8 +147,8 @@ def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *, tr
     ----------
     ident : mapping
         :func:`bayesaero.bayes.posterior.identifiability` of the sampled weights.
-    tree : DataTree, optional
-        ``posterior.nc``; with ``aero`` (a description holding Cmq) gives ``cmq_posterior.png``.
+    cmq_bands : mapping, optional
+        :func:`bayesaero.bayes.summary.coefficient_bands` of Cmq: ``cmq_posterior.png``.
     predictive : mapping, optional
         :func:`bayesaero.bayes.predictive.predictive_check`: one
         ``predictive_<trial>.png`` per trial.
@@ -199,8 +157,8 @@ def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *, tr
     out.mkdir(parents=True, exist_ok=True)
     figs = {"posterior_correlation.png": plot_posterior_correlation(ident["correlation"], ident["names"]),
             "posterior_contraction.png": plot_contraction(ident["contraction"])}
-    if tree is not None and aero is not None and "Cmq" in aero.tables:
-        figs["cmq_posterior.png"] = plot_cmq_bands(cmq_band_data(tree, aero, envelope=envelope, truth=truth))
+    if cmq_bands is not None:
+        figs["cmq_posterior.png"] = plot_cmq_bands(cmq_bands)
     for trial, bands in (predictive or {}).get("bands", {}).items():
         figs[f"predictive_{trial}.png"] = plot_predictive_bands(bands, trial=trial, prob=predictive.get("prob", 0.9))
     paths = []

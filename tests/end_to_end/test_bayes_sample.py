@@ -103,13 +103,13 @@ def test_log_prior_matches_the_model_density(run):
     total = sum(lp[v].sum([d for d in lp[v].dims if d not in ("chain", "draw")]) for v in lp.data_vars)
     total = total + tree["log_likelihood"]["loglik"].sum("trial")
     # Up to constants, log prior + log likelihood is the model's log density (without Jacobians).
-    model = build_model(camp, free=FREE, hierarchical=True)
-    f = model.compile_logp(jacobian=False)
+    pymc_model = build_model(camp, free=FREE, hierarchical=True).pymc_model
+    f = pymc_model.compile_logp(jacobian=False)
     post = tree["posterior"]
     vals = []
     for c, d in ((0, 0), (0, 50), (1, 120)):
         pt = {}
-        for v in model.value_vars:
+        for v in pymc_model.value_vars:
             n = v.name
             pt[n] = np.log(post[n[:-6]].values[c, d]) if n.endswith("_log__") else post[n].values[c, d]
         vals.append((float(f(pt)), float(total.values[c, d])))
@@ -149,7 +149,7 @@ def test_convergence_verdict_and_provenance_are_written(run):
 
 def test_convergence_rules():
     """R-hat, ESS per chain and the divergence fraction each make a posterior unusable."""
-    from bayesaero.bayes.sample import convergence
+    from bayesaero.bayes.summary import convergence
 
     good = {"rhat": {"a": 1.002}, "ess_bulk": {"a": 900.0}, "ess_tail": {"a": 800.0}, "divergences": 0,
             "divergence_fraction": 0.0, "tree_depth": {"max": 5}}

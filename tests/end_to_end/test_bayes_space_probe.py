@@ -10,7 +10,7 @@ Mach 3 -> 1.3) starts from its multiple fit.
 import numpy as np
 import pytest
 
-from bayesaero.bayes import build_model, model_info
+from bayesaero.bayes import build_model
 from bayesaero.bayes.laplace import laplace
 from bayesaero.bayes.priors import coefficient_design, envelope_pressure
 from bayesaero.fit import fit_campaign
@@ -24,8 +24,8 @@ SIGN_PROBABILITY = 0.95
 def posterior(tmp_path_factory):
     camp = simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
     _, doc, _ = fit_campaign(camp, "multiple", tmp_path_factory.mktemp("fit"), None)
-    model = build_model(camp, init=doc)
-    return camp, model, laplace(model, draws=2000, seed=0)
+    campaign_model = build_model(camp, init=doc)
+    return camp, campaign_model, laplace(campaign_model, draws=2000, seed=0)
 
 
 def _cmq(camp, tree, mach):
@@ -48,9 +48,8 @@ def test_cmq_unstable_near_mach1_and_stable_at_high_mach(posterior):
 
 def test_cmq_stays_inside_its_envelope(posterior):
     """No draw leaves the vehicle's Cmq envelope and none presses against it."""
-    _, model, tree = posterior
-    info = model_info(model)
-    (env,) = [e for e in info.envelopes if e.coefficient == "Cmq"]
+    _, campaign_model, tree = posterior
+    (env,) = [e for e in campaign_model.envelopes if e.coefficient == "Cmq"]
     a = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values
     p = envelope_pressure(env, a)
     assert p["outside"] == 0.0 and p["near_lower"] < 0.05 and p["near_upper"] < 0.05
@@ -67,9 +66,9 @@ def test_posterior_correlations_reproduce_the_collinearity_findings(posterior, t
 
     camp, _, _ = posterior
     _, doc, _ = fit_campaign(camp, "multiple", tmp_path / "fit", None)
-    model = build_model(camp, init=doc, free="all")
-    tree = laplace(model, draws=4000, seed=1, prior_draws=4000)
-    names = list(model_info(model).free)
+    campaign_model = build_model(camp, init=doc, free="all")
+    tree = laplace(campaign_model, draws=4000, seed=1, prior_draws=4000)
+    names = list(campaign_model.free)
     post = identifiability(tree, names)
     corr = np.array(post["correlation"])
     trio = [names.index(n) for n in ("CD0", "CD1", "CD2")]
@@ -101,9 +100,9 @@ def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(tmp_path):
 
     camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
     _, doc, _ = fit_campaign(camp, "multiple", tmp_path / "fit", None)
-    model = build_model(camp, init=doc, free="all")
-    tree = laplace(model, draws=4000, seed=1, prior_draws=4000)
-    names = list(model_info(model).free)
+    campaign_model = build_model(camp, init=doc, free="all")
+    tree = laplace(campaign_model, draws=4000, seed=1, prior_draws=4000)
+    names = list(campaign_model.free)
     post = identifiability(tree, names)
     insensitive = set(analyse(camp).insensitive) & set(names)
     assert insensitive == {"CLa4", "Cmq4"}

@@ -8,7 +8,7 @@ import dataclasses
 
 import pytest
 
-from bayesaero.bayes import build_model, model_info
+from bayesaero.bayes import build_model
 from bayesaero.bayes import model as model_mod
 from bayesaero.bayes.sample import fingerprint
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
@@ -30,7 +30,7 @@ def campaign():
 
 
 def _fp(campaign, **kw):
-    return fingerprint(campaign, model_info(build_model(campaign, free=["CD0", "Cmq0"], **kw)), kw)
+    return fingerprint(campaign, build_model(campaign, free=["CD0", "Cmq0"], **kw), kw)
 
 
 def test_same_model_same_fingerprint(campaign, tmp_path):

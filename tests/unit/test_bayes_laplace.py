@@ -4,7 +4,7 @@ import numpy as np
 import pymc as pm
 import pytest
 
-from bayesaero.bayes.laplace import LaplaceError, laplace
+from bayesaero.bayes.laplace import LaplaceError, laplace_pymc
 
 #: Monte Carlo tolerance of 4000 draws: sd/sqrt(4000) ~ 1.6 % of the sd; 5 % leaves margin.
 MC_REL = 0.05
@@ -21,7 +21,7 @@ def test_normal_normal_posterior_is_exact():
         mu = pm.Normal("mu", m0, s0)
         pm.Deterministic("twice", 2 * mu)
         pm.Normal("y", mu, s, observed=y)
-    tree = laplace(model, draws=4000, seed=1)
+    tree = laplace_pymc(model, draws=4000, seed=1)
     prec = 1 / s0**2 + y.size / s**2
     mean = (m0 / s0**2 + y.sum() / s**2) / prec
     draws = tree["posterior"]["mu"].values.ravel()
@@ -38,7 +38,7 @@ def test_positive_scale_goes_through_its_transform():
     with pm.Model() as model:
         sigma = pm.HalfNormal("sigma", 5.0)
         pm.Normal("y", 0.0, sigma, observed=y)
-    post = laplace(model, draws=2000, seed=0)["posterior"]["sigma"].values
+    post = laplace_pymc(model, draws=2000, seed=0)["posterior"]["sigma"].values
     assert post.min() > 0
     assert post.mean() == pytest.approx(np.sqrt(np.mean(y**2)), rel=0.05)
 
@@ -51,4 +51,4 @@ def test_flat_direction_is_refused():
         pm.Normal("y", b, 1.0, observed=[0.1, -0.2])
         pm.Potential("a_flat", -1e-40 * a**2)  # in the graph, yet the density hardly depends on a
     with pytest.raises(LaplaceError, match="not negative definite"):
-        laplace(model, draws=10)
+        laplace_pymc(model, draws=10)

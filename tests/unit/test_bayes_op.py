@@ -77,24 +77,23 @@ def test_outside_domain_gives_minus_inf_and_zero_gradient(op_inputs):
 
 
 def test_model_compiles_in_numba_mode_without_object_mode_warning(campaign):
-    model = build_model(campaign, free=["CD0", "Cma0", "Cmq0"], hierarchical=True)
+    pymc_model = build_model(campaign, free=["CD0", "Cma0", "Cmq0"], hierarchical=True).pymc_model
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        logp = model.compile_logp(mode="NUMBA")
-        dlogp = model.compile_dlogp(mode="NUMBA")
-        ip = model.initial_point()
+        logp = pymc_model.compile_logp(mode="NUMBA")
+        dlogp = pymc_model.compile_dlogp(mode="NUMBA")
+        ip = pymc_model.initial_point()
         assert np.isfinite(logp(ip))
         assert np.all(np.isfinite(dlogp(ip)))
-    assert {"trial", "parameter", "state", "channel"} <= set(model.coords)
+    assert {"trial", "parameter", "state", "channel"} <= set(pymc_model.coords)
 
 
 def test_default_free_set_is_the_fits_and_all_samples_every_weight(campaign):
-    from bayesaero.bayes import model_info
     from bayesaero.fit.multiple import default_parameters
 
-    info = model_info(build_model(campaign, hierarchical=False))
-    assert list(info.free) == default_parameters(campaign.vehicle)
-    assert all(n[-1] in "012" for n in info.free)
-    assert set(info.fixed) == set(campaign.vehicle.aero.parameter_names) - set(info.free)
-    info = model_info(build_model(campaign, free="all", hierarchical=False))
-    assert info.free == campaign.vehicle.aero.parameter_names and not info.fixed
+    cm = build_model(campaign, hierarchical=False)
+    assert list(cm.free) == default_parameters(campaign.vehicle)
+    assert all(n[-1] in "012" for n in cm.free)
+    assert set(cm.fixed) == set(campaign.vehicle.aero.parameter_names) - set(cm.free)
+    cm = build_model(campaign, free="all", hierarchical=False)
+    assert cm.free == campaign.vehicle.aero.parameter_names and not cm.fixed

@@ -10,7 +10,8 @@ from matplotlib.figure import Figure
 
 from bayesaero.bayes.model import hierarchy_basis
 from bayesaero.bayes.priors import Envelope, coefficient_design
-from bayesaero.report.posterior import (cmq_band_data, plot_cmq_bands, plot_contraction, plot_posterior_correlation,
+from bayesaero.bayes.summary import coefficient_bands
+from bayesaero.report.posterior import (plot_cmq_bands, plot_contraction, plot_posterior_correlation,
                                         write_posterior_figures)
 from bayesaero.vehicle import load_vehicle
 
@@ -58,7 +59,7 @@ def test_cmq_bands_follow_the_draws_and_show_the_envelope(probe, tmp_path):
     m = np.linspace(0.8, 3.0, 5)
     a = np.zeros_like(m)
     env = Envelope("Cmq", m, a, coefficient_design(aero, "Cmq", m, a), np.full(5, -2.0), np.full(5, 2.0))
-    data = cmq_band_data(tree, aero, envelope=env, truth=aero)
+    data = coefficient_bands(tree, aero, envelope=env, truth=aero)
     G = coefficient_design(aero, "Cmq", data["mach"], 0.0)
     draws = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values @ G.T
     np.testing.assert_allclose(data["q50"], np.median(draws, axis=0))
@@ -74,7 +75,7 @@ def test_cmq_bands_follow_the_draws_and_show_the_envelope(probe, tmp_path):
 
     var = tree["posterior"]["aero"].var(("chain", "draw")).values
     names = [str(n) for n, v in zip(tree["posterior"]["parameter"].values, var) if v > 0]
-    paths = write_posterior_figures(identifiability(tree, names), tmp_path, tree=tree, aero=aero, envelope=env)
+    paths = write_posterior_figures(identifiability(tree, names), tmp_path, cmq_bands=data)
     assert {p.name for p in paths} == {"posterior_correlation.png", "posterior_contraction.png", "cmq_posterior.png"}
     assert all(p.stat().st_size > 1000 for p in paths) and not list(tmp_path.glob(".*tmp*"))
 

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesaero.bayes import build_model, model_info
-from bayesaero.bayes.sample import truth_coverage
+from bayesaero.bayes import build_model
+from bayesaero.bayes.summary import truth_coverage
 from bayesaero.engine import RK4, loglik
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
@@ -68,13 +68,13 @@ def laplace_vs_nuts(camp, out_dir: Path) -> dict:
     from bayesaero.bayes.laplace import laplace
 
     est = json.loads((out_dir / "estimates.json").read_text())["parameters"]
-    model = build_model(camp, init=_fit_start(camp))
+    campaign_model = build_model(camp, init=_fit_start(camp))
     t = time.perf_counter()
-    tree = laplace(model, draws=4000, seed=1, prior_draws=0)
+    tree = laplace(campaign_model, draws=4000, seed=1, prior_draws=0)
     wall = time.perf_counter() - t
     a = tree["posterior"]["aero"]
     shift, ratio = {}, {}
-    for n in model_info(model).free:
+    for n in campaign_model.free:
         d = a.sel(parameter=n).values.ravel()
         shift[n] = round(float((d.mean() - est[n]["mean"]) / est[n]["sd"]), 4)
         ratio[n] = round(float(d.std(ddof=1) / est[n]["sd"]), 4)
@@ -135,20 +135,19 @@ def main() -> None:
                     help="noise draw of the built-in Basic Finner campaign (0: the built-in one; others for calibration)")
     args = ap.parse_args()
     camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=args.campaign_seed)
-    model = build_model(camp, hierarchical=True)
-    info = model_info(model)
-    g = model.compile_dlogp()
-    ip = model.initial_point()
+    cm = build_model(camp, hierarchical=True)
+    g = cm.pymc_model.compile_dlogp()
+    ip = cm.pymc_model.initial_point()
     aero = camp.vehicle.aero
 
     def engine():
-        for i, (t, td) in enumerate(zip(camp.trials.values(), info.trials)):
-            loglik(td.case, aero, info.center_aero if len(info.free) == len(aero.parameter_names) else aero.vector,
-                   info.center_x0[i], td.radar, td.magnetometer, t.noise.radar_m_s, t.noise.magnetometer,
+        for i, (t, td) in enumerate(zip(camp.trials.values(), cm.trials)):
+            loglik(td.case, aero, cm.center_aero if len(cm.free) == len(aero.parameter_names) else aero.vector,
+                   cm.center_x0[i], td.radar, td.magnetometer, t.noise.radar_m_s, t.noise.magnetometer,
                    solver=RK4(step_s=td.step_s))
 
     res = {"engine_loglik_grad_s": _best(engine), "model_dlogp_s": _best(lambda: g(ip)),
-           "trials": len(info.trials), "steps_s": [t.step_s for t in info.trials]}
+           "trials": len(cm.trials), "steps_s": [t.step_s for t in cm.trials]}
     if args.full or args.analyse:
         from bayesaero.bayes.sample import sample
 

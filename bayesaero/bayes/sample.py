@@ -35,8 +35,8 @@ import pymc as pm
 import xarray as xr
 
 from ..tomlfile import write_atomic
-from .draws import constant_data, envelope_pressures, log_prior_terms, observed_data, pointwise_loglik, prior_group, \
-    with_pooling_scales
+from .draws import (constant_data, envelope_pressures, log_prior_terms, observed_data, pointwise_loglik, prior_group,
+                    with_pooling_scales)
 from .model import CampaignModel, build_model
 from .posterior import identifiability
 from .predictive import posterior_predictive, predictive_check

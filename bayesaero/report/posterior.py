@@ -34,14 +34,14 @@ from matplotlib.figure import Figure
 from .flight import save_figure_atomic
 
 
-def _figure(figsize) -> Figure:
+def _figure(figsize: tuple[float, float]) -> Figure:
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
 def plot_posterior_correlation(correlation: Any, names: Sequence[str], *, title: str = "Posterior correlation",
-                               annotate: bool | None = None, figsize=None) -> Figure:
+                               annotate: bool | None = None, figsize: tuple[float, float] | None = None) -> Figure:
     """Heat map of a correlation matrix (n x n) with the weight names on both axes.
 
     ``annotate`` writes the values into the cells (default when n <= 12).
@@ -67,7 +67,8 @@ def plot_posterior_correlation(correlation: Any, names: Sequence[str], *, title:
     return fig
 
 
-def plot_contraction(contraction: Mapping[str, float], *, threshold: float = 0.1, figsize=None) -> Figure:
+def plot_contraction(contraction: Mapping[str, float], *, threshold: float = 0.1,
+                     figsize: tuple[float, float] | None = None) -> Figure:
     """Posterior contraction per weight as bars; those below ``threshold`` (prior-dominated) grey."""
     names = list(contraction)
     v = np.array([contraction[n] for n in names], float)
@@ -85,7 +86,7 @@ def plot_contraction(contraction: Mapping[str, float], *, threshold: float = 0.1
     return fig
 
 
-def plot_cmq_bands(data: Mapping[str, Any], *, figsize=(6.5, 4.0)) -> Figure:
+def plot_cmq_bands(data: Mapping[str, Any], *, figsize: tuple[float, float] = (6.5, 4.0)) -> Figure:
     """Posterior bands of Cmq over Mach with the envelope.
 
     ``data``: :func:`bayesaero.bayes.summary.coefficient_bands` (quantiles over Mach, prior
@@ -114,7 +115,7 @@ def plot_cmq_bands(data: Mapping[str, Any], *, figsize=(6.5, 4.0)) -> Figure:
 
 
 def plot_predictive_bands(bands: Mapping[str, Mapping[str, Any]], *, trial: str = "", prob: float = 0.9,
-                          figsize=(7.0, 6.0)) -> Figure:
+                          figsize: tuple[float, float] = (7.0, 6.0)) -> Figure:
     """Posterior predictive band and measurements of one trial, one panel per channel.
 
     ``bands`` is ``predictive_check(...)["bands"][trial]``: per channel ``time``,
@@ -169,7 +170,7 @@ def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *,
     return paths
 
 
-def plot_prior_sensitivity(summary: Mapping[str, Any], *, figsize=None) -> Figure:
+def plot_prior_sensitivity(summary: Mapping[str, Any], *, figsize: tuple[float, float] | None = None) -> Figure:
     """Shift of every weight's posterior mean per variant, in baseline posterior sds.
 
     ``summary`` is :func:`bayesaero.bayes.sweep.compare`'s result. One row per weight, one

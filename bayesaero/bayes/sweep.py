@@ -37,7 +37,7 @@ sds or changes its sd by more than a factor :data:`SD_RATIO_LIMIT`.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any

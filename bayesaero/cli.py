@@ -349,7 +349,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate a campaign from a plan",
                        description="Write a complete simulated campaign (with truth.toml and [truth] blocks).")
     p.add_argument("plan", nargs="?", type=existing_file, help="plan file (TOML)")
-    p.add_argument("--builtin", choices=["basic-finner", "space-probe"], help="a built-in plan (thesis test matrices)")
+    from .vehicle import builtin_plans
+
+    builtins = list(builtin_plans())
+    p.add_argument("--builtin", choices=builtins, metavar="NAME",
+                   help="a built-in plan: VEHICLE/PLAN (models/VEHICLE/plans/PLAN.toml) or a vehicle's name with '-' for "
+                        f"its thesis test matrix; one of {', '.join(builtins)}")
     _output_options(p, "campaign folder to write")
     p.add_argument("--seed", type=seed_int, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_simulate)
@@ -430,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(prior widths, no CFD priors, Student-t, no hierarchy ...; Laplace or NUTS) and "
                                    "report how far each weight moves in baseline sds. Interrupted studies resume.")
     p.add_argument("campaign", help="campaign folder")
-    p.add_argument("--sweep", required=True, type=existing_file, help="sweep file (TOML; example models/sweeps/prior_sensitivity.toml)")
+    p.add_argument("--sweep", required=True, type=existing_file, help="sweep file (TOML; example models/basic_finner/sweeps/prior_sensitivity.toml)")
     _output_options(p)
     p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (method nuts)")
     p.set_defaults(func=cmd_sensitivity)

@@ -34,7 +34,7 @@ noise, dropouts and magnetometer frame::
     radar_dropouts_s = []
     frame = "body"               # or "raw" with gain, misalignment, offset
 
-Built-in plans (``models/plans``) reproduce the thesis test matrices: the five Basic
+Built-in plans (``models/<vehicle>/plans/thesis.toml``) reproduce the thesis test matrices: the five Basic
 Finner cases of chapter 4 and the five space-probe cases of table 1.4.
 """
 
@@ -56,10 +56,8 @@ from .engine import FlightCase, solve
 from .errors import InputError, Problem, ProblemCollector
 from .stability import fin_cant_spin
 from .tomlfile import TomlDocument, get_number
-from .vehicle import MODELS_DIR, Vehicle, available_vehicles, load_vehicle, resolve_vehicle_path
+from .vehicle import Vehicle, builtin_plans, load_vehicle, resolve_vehicle_path, vehicle_not_found
 
-BUILTIN_PLANS = {"basic-finner": "basic-finner.toml", "space-probe": "space-probe.toml"}
-PLANS_DIR = MODELS_DIR / "plans"
 
 _PLAN_KEYS = ("name", "description", "vehicle", "coefficients", "atmosphere", "earth_field", "trials")
 _TRIAL_KEYS = {
@@ -113,10 +111,13 @@ class Plan:
 
 
 def builtin_plan_path(name: str) -> Path:
-    """Path of a built-in plan (``basic-finner`` or ``space-probe``)."""
-    if name not in BUILTIN_PLANS:
-        raise InputError(Problem("--builtin", f"unknown built-in plan {name!r}; choose {', '.join(BUILTIN_PLANS)}"))
-    return PLANS_DIR / BUILTIN_PLANS[name]
+    """Path of a built-in plan: ``<vehicle>/<plan>`` (``models/<vehicle>/plans/<plan>.toml``,
+    e.g. ``space_probe/thesis``) or a vehicle's name spelt with ``-`` for its thesis test
+    matrix (``basic-finner``, ``space-probe``); see :func:`bayesaero.vehicle.builtin_plans`."""
+    plans = builtin_plans()
+    if name not in plans:
+        raise InputError(Problem("--builtin", f"unknown built-in plan {name!r}; choose {', '.join(plans)}"))
+    return plans[name]
 
 
 def _intervals(doc: TomlDocument, raw: Any, key: str, problems: ProblemCollector) -> tuple[tuple[float, float], ...]:
@@ -163,10 +164,9 @@ def load_plan(path: str | Path) -> Plan:
         if key in data and (not isinstance(data[key], str) or not data[key].strip()):
             problems.add(doc.path, f"must be a non-empty string, got {data[key]!r}", doc.line_of(key), key)
     if not isinstance(data.get("vehicle"), str):
-        problems.add(doc.path, "required key 'vehicle' (a name in models/ or a path) is missing or not a string", doc.line_of("vehicle"), "vehicle")
+        problems.add(doc.path, "required key 'vehicle' (a vehicle name, models/<name>/, or a path) is missing or not a string", doc.line_of("vehicle"), "vehicle")
     elif resolve_vehicle_path(data["vehicle"], relative_to=doc.path.parent) is None:
-        problems.add(doc.path, f"vehicle description {data['vehicle']!r} not found beside the plan nor in models/ "
-                     f"(known: {', '.join(available_vehicles())})", doc.line_of("vehicle"), "vehicle")
+        problems.add(doc.path, vehicle_not_found(data["vehicle"], doc.path.parent, beside="the plan"), doc.line_of("vehicle"), "vehicle")
     else:
         try:
             vehicle = load_vehicle(data["vehicle"], relative_to=doc.path.parent)

@@ -1,6 +1,7 @@
 """Vehicles: reference geometry, mass-property sets and coefficient tables, from TOML.
 
-A vehicle description is one file in ``models/`` (or any path)::
+A vehicle description is the file ``vehicle.toml`` of a vehicle folder (``models/<name>/``,
+see :data:`MODELS_DIR`) or any ``.toml`` path::
 
     name = "basic_finner"
     [reference]
@@ -17,7 +18,7 @@ A vehicle description is one file in ``models/`` (or any path)::
     [coefficients.CD]             # DATA_FORMAT.md coefficient tables
     CD0 = 1.3
 
-Adding a vehicle means adding such a file, not code. Two more tables are checked here
+Adding a vehicle means adding such a folder, not code. Two more tables are checked here
 and kept in :attr:`Vehicle.extra` for the analyses that read them: ``[envelope.<C>]``
 (``lower``/``upper`` bounds of a coefficient, numbers or lists over ``mach``) and
 ``[fit] parameters`` (the weights estimated by default). Any other key is refused (a
@@ -37,9 +38,23 @@ from .aero import AeroDescription, split_parameter_name
 from .errors import InputError, Problem, ProblemCollector
 from .tomlfile import TomlDocument, get_number
 
-#: Folder of the built-in vehicle descriptions (``<repo>/models``); ``BAYESAERO_MODELS``
-#: (a path list) is searched first.
+#: Folder of the built-in vehicles (``<repo>/models``); ``BAYESAERO_MODELS`` (a path list
+#: of folders laid out alike) is searched first. One folder per vehicle, named as the
+#: vehicle (snake_case), holding everything about it::
+#:
+#:     models/<vehicle>/vehicle.toml                  the description (this module)
+#:     models/<vehicle>/priors.toml                   its aerodynamic priors (optional; bayes.priors)
+#:     models/<vehicle>/plans/<plan>.toml             simulation plans (simulate); thesis.toml = thesis test matrix
+#:     models/<vehicle>/sweeps/<study>.toml           prior-sensitivity sweeps (bayes.sweep)
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+#: File names inside a vehicle folder (see :data:`MODELS_DIR`).
+VEHICLE_FILE = "vehicle.toml"
+PRIORS_FILE = "priors.toml"
+PLANS_FOLDER = "plans"
+SWEEPS_FOLDER = "sweeps"
+#: The plan that a bare vehicle name in ``--builtin`` means (``basic-finner`` =
+#: ``basic_finner/thesis``).
+DEFAULT_PLAN = "thesis"
 
 # Plausibility limits (SI). They catch unit slips (mm for m, g for kg) without limiting
 # real free-flight models, from sub-calibre darts to 155 mm shells.
@@ -143,26 +158,95 @@ def _search_path() -> list[Path]:
     return [Path(p) for p in env.split(os.pathsep) if p] + [MODELS_DIR]
 
 
+def _is_path(text: str) -> bool:
+    return text.endswith(".toml") or os.sep in text or "/" in text
+
+
 def resolve_vehicle_path(name_or_path: str | os.PathLike, relative_to: Path | None = None) -> Path | None:
-    """File of a vehicle given by name (``basic_finner``) or path; None when not found."""
+    """File of a vehicle given by name or path; None when not found.
+
+    Parameters
+    ----------
+    name_or_path : str or path
+        A vehicle name (``"basic_finner"``): the folder ``<name>/`` with its ``vehicle.toml``
+        beside ``relative_to``, then in each folder of the search path (``BAYESAERO_MODELS``,
+        then :data:`MODELS_DIR`); a ``<name>.toml`` file beside ``relative_to`` is also
+        accepted (a description kept next to a campaign). Or a path: a ``.toml`` file, or a
+        vehicle folder (its ``vehicle.toml``); relative paths are tried against
+        ``relative_to`` first.
+    relative_to : Path, optional
+        Folder of the file that names the vehicle (campaign.toml, a plan).
+    """
     text = str(name_or_path)
     candidates: list[Path] = []
-    if text.endswith(".toml") or os.sep in text or "/" in text:
+    if _is_path(text):
         p = Path(text)
-        candidates += [p] if p.is_absolute() or relative_to is None else [relative_to / p, p]
+        for base in ([p] if p.is_absolute() or relative_to is None else [relative_to / p, p]):
+            candidates += [base, base / VEHICLE_FILE]
     else:
         if relative_to is not None:
-            candidates.append(relative_to / f"{text}.toml")
-        candidates += [d / f"{text}.toml" for d in _search_path()]
+            candidates += [relative_to / text / VEHICLE_FILE, relative_to / f"{text}.toml"]
+        candidates += [d / text / VEHICLE_FILE for d in _search_path()]
     for c in candidates:
         if c.is_file():
             return c
     return None
 
 
+def vehicle_not_found(name_or_path: str | os.PathLike, relative_to: Path | None = None, beside: str = "") -> str:
+    """Why :func:`resolve_vehicle_path` found nothing: the message of the error.
+
+    A folder that exists but holds no ``vehicle.toml`` is named as such (the commonest slip
+    when adding a vehicle: a misspelt or missing description file).
+    """
+    text = str(name_or_path)
+    if _is_path(text):
+        p = Path(text)
+        folders = [p] if p.is_absolute() or relative_to is None else [relative_to / p, p]
+    else:
+        folders = ([relative_to / text] if relative_to is not None else []) + [d / text for d in _search_path()]
+    for f in folders:
+        if f.is_dir():
+            return (f"vehicle folder {f} has no {VEHICLE_FILE} (a vehicle folder holds {VEHICLE_FILE}, "
+                    f"optionally {PRIORS_FILE}, {PLANS_FOLDER}/ and {SWEEPS_FOLDER}/)")
+    where = f"beside {beside} nor in" if beside else "in"
+    return (f"vehicle description {text!r} not found {where} {' or '.join(str(d) for d in _search_path())} "
+            f"(a folder <name>/ with {VEHICLE_FILE}; known: {', '.join(available_vehicles())})")
+
+
 def available_vehicles() -> list[str]:
-    """Names of the vehicle descriptions on the search path."""
-    return sorted({p.stem for d in _search_path() if d.is_dir() for p in d.glob("*.toml")})
+    """Names of the vehicle folders on the search path (those holding a ``vehicle.toml``)."""
+    return sorted({p.parent.name for d in _search_path() if d.is_dir() for p in d.glob(f"*/{VEHICLE_FILE}")})
+
+
+def vehicle_folder(vehicle: Vehicle) -> Path | None:
+    """Folder that holds the vehicle's priors, plans and sweeps.
+
+    The folder of its ``vehicle.toml``; for a description read from another file (a copy
+    beside a campaign, an in-memory vehicle) the folder of that name on the search path.
+    None when there is none.
+    """
+    if vehicle.path is not None and Path(vehicle.path).name == VEHICLE_FILE:
+        return Path(vehicle.path).parent
+    return next((d / vehicle.name for d in _search_path() if (d / vehicle.name / VEHICLE_FILE).is_file()), None)
+
+
+def builtin_plans() -> dict[str, Path]:
+    """The built-in plans: ``<vehicle>/<plan>`` for every ``<vehicle>/plans/<plan>.toml`` on
+    the search path, and the vehicle's name with ``-`` for ``_`` (``basic-finner``) for its
+    :data:`DEFAULT_PLAN`. The first folder of the search path wins."""
+    plans: dict[str, Path] = {}
+    for d in reversed(_search_path()):
+        if not d.is_dir():
+            continue
+        for p in sorted(d.glob(f"*/{PLANS_FOLDER}/*.toml")):
+            vehicle = p.parent.parent.name
+            if not (p.parent.parent / VEHICLE_FILE).is_file():
+                continue
+            plans[f"{vehicle}/{p.stem}"] = p
+            if p.stem == DEFAULT_PLAN:
+                plans[vehicle.replace("_", "-")] = p
+    return dict(sorted(plans.items()))
 
 
 def parse_mass_properties(
@@ -224,7 +308,8 @@ def load_vehicle(name_or_path: str | os.PathLike, relative_to: Path | None = Non
     Parameters
     ----------
     name_or_path : str or path
-        A name in ``models/`` (``"space_probe"``) or a path to a ``.toml`` file.
+        A vehicle name (``"space_probe"``: the folder ``models/space_probe/``) or a path to a
+        ``.toml`` file or a vehicle folder (:func:`resolve_vehicle_path`).
     relative_to : Path, optional
         Folder that relative paths (and local vehicle files) are looked up in first.
 
@@ -235,7 +320,7 @@ def load_vehicle(name_or_path: str | os.PathLike, relative_to: Path | None = Non
     """
     path = resolve_vehicle_path(name_or_path, relative_to)
     if path is None:
-        raise InputError(Problem(str(name_or_path), f"vehicle description not found (known: {', '.join(available_vehicles())})", key="vehicle"))
+        raise InputError(Problem(str(name_or_path), vehicle_not_found(name_or_path, relative_to), key="vehicle"))
     doc = TomlDocument(path)
     data = doc.data
     problems = ProblemCollector()
@@ -263,7 +348,8 @@ def load_vehicle(name_or_path: str | os.PathLike, relative_to: Path | None = Non
     else:
         aero, probs = AeroDescription.from_toml(data["coefficients"], str(path), doc.line_of)
         problems.extend(probs)
-    name = data.get("name", path.stem)
+    # A folder's vehicle.toml is named by its folder (models/basic_finner/vehicle.toml).
+    name = data.get("name", path.parent.name if path.name == VEHICLE_FILE else path.stem)
     if not isinstance(name, str) or not name.strip():
         problems.add(path, "must be a non-empty string", doc.line_of("name"), "name")
     if not isinstance(data.get("description", ""), str):

@@ -333,7 +333,7 @@ def build_model(
     campaign : Campaign
     priors : "auto", path, mapping of curve tables, AeroPrior or None
         Aerodynamic priors (:func:`bayesaero.bayes.priors.aero_prior`); "auto" reads
-        ``models/priors/<vehicle>_priors.toml`` when present, None the defaults only.
+        ``models/<vehicle>/priors.toml`` when present, None the defaults only.
     likelihood : {"normal", "student_t"}
         Student-t (``nu`` degrees of freedom, fixed) is robust to outliers such as
         sky-screen spikes.

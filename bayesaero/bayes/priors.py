@@ -35,11 +35,8 @@ import numpy as np
 
 from ..aero import COEFFICIENTS, AeroDescription
 from ..dynamics import INITIAL_STATE_NAMES, magnetometer_body
-from ..vehicle import MODELS_DIR, Vehicle
+from ..vehicle import PRIORS_FILE, Vehicle, vehicle_folder
 from ..stability import fin_cant_spin
-
-#: Folder of prior files, ``<name>_priors.toml`` per vehicle.
-PRIORS_DIR = MODELS_DIR / "priors"
 
 
 @dataclass(frozen=True)
@@ -210,9 +207,11 @@ def curve_prior(base: AeroPrior, aero: AeroDescription, vehicle: Vehicle, coeffi
 
 
 def prior_file(vehicle: Vehicle) -> Path | None:
-    """``models/priors/<vehicle>_priors.toml`` when it exists."""
-    p = PRIORS_DIR / f"{vehicle.name}_priors.toml"
-    return p if p.is_file() else None
+    """The vehicle's prior file ``models/<vehicle>/priors.toml`` (beside its ``vehicle.toml``;
+    :func:`bayesaero.vehicle.vehicle_folder`) when it exists."""
+    folder = vehicle_folder(vehicle)
+    p = None if folder is None else folder / PRIORS_FILE
+    return p if p is not None and p.is_file() else None
 
 
 #: Keys of a ``[curves.<coefficient>]`` table and the plausibility limits (low, high, unit

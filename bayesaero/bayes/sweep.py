@@ -3,7 +3,7 @@
 A sweep file (TOML) lists variants of the campaign model; each changes the prior or the
 likelihood, and the study reports how far every weight's posterior moves::
 
-    # models/sweeps/prior_sensitivity.toml
+    # models/basic_finner/sweeps/prior_sensitivity.toml
     method = "laplace"        # or "nuts" (full sampling of every variant)
     seed = 0
     draws = 1000              # nuts: draws and tuning steps per chain, chains

@@ -29,7 +29,7 @@ from ..atmosphere import Atmosphere, parse_atmosphere
 from ..dynamics import INITIAL_STATE_NAMES
 from ..errors import InputError, Problem, ProblemCollector
 from ..tomlfile import TomlDocument, get_number
-from ..vehicle import MassProperties, Vehicle, available_vehicles, load_vehicle, parse_mass_properties, resolve_vehicle_path
+from ..vehicle import MassProperties, Vehicle, load_vehicle, parse_mass_properties, resolve_vehicle_path, vehicle_not_found
 from .csvfile import Table, read_series
 from .model import (
     EARTH_FIELD_COMPONENTS,
@@ -279,7 +279,7 @@ def _vehicle(doc: TomlDocument, folder: Path, problems: ProblemCollector) -> Veh
     if resolve_vehicle_path(name, relative_to=folder) is None:
         problems.add(
             doc.path,
-            f"vehicle description {name!r} not found beside campaign.toml nor in models/ (known: {', '.join(available_vehicles())})",
+            vehicle_not_found(name, folder, beside="campaign.toml"),
             doc.line_of("vehicle"),
             "vehicle",
         )

@@ -30,7 +30,7 @@ THESIS_PARAMETERS: tuple[str, ...] = ("CD0", "CD1", "CD2", "CD3", "CD4", "CD5",
 #: any dynamic state name is an output too.
 OUTPUTS: tuple[str, ...] = ("V", "hx", "hy", "hz")
 
-#: Nominal known constants of the built-in plans (models/plans/*.toml).
+#: Nominal known constants of the built-in plans (models/*/plans/thesis.toml).
 NOMINAL_DENSITY = 1.225
 NOMINAL_SPEED_OF_SOUND = 340.3
 NOMINAL_EARTH_FIELD = (2.10e-5, 0.05e-5, 4.30e-5)

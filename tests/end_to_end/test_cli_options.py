@@ -28,6 +28,7 @@ from campaign_factory import PLAN_HEADER, plan_trial  # noqa: E402
 from mutations import toml_mutation  # noqa: E402
 
 from bayesaero.cli import MAX_SEED, build_parser, main  # noqa: E402
+from bayesaero.vehicle import MODELS_DIR, VEHICLE_FILE  # noqa: E402
 
 # BAYESAERO_PROPERTY_EXAMPLES=1000 searches deeper; the defaults keep the file near 10 s.
 EXAMPLES = int(os.environ.get("BAYESAERO_PROPERTY_EXAMPLES", 40))
@@ -298,7 +299,7 @@ def test_broken_vehicle_of_a_campaign_exits_2(root: Path, capsys, tmp_path: Path
     """A campaign whose vehicle file (beside campaign.toml) has a diameter in millimetres:
     every command that reads the campaign exits 2 naming that file, key and rule."""
     camp = Path(shutil.copytree(root / "camp", tmp_path / "camp"))
-    vehicle = (Path(__file__).resolve().parents[2] / "models" / "basic_finner.toml").read_text()
+    vehicle = (MODELS_DIR / "basic_finner" / VEHICLE_FILE).read_text()
     (camp / "basic_finner.toml").write_text(vehicle.replace("diameter_m = 0.028", "diameter_m = 28.0"))
     for argv in (["check", str(camp)], ["fit", str(camp), "--out", str(tmp_path / "o1")],
                  ["identifiability", str(camp), "--out", str(tmp_path / "o2")],

@@ -29,7 +29,7 @@ x0, case 5, remaining six                 18              32.8, the same six
 
 Why they differ. (1) The flights are not the thesis's: the plan's trials follow table 1.4
 (Mach, sabot angle, spin), but its initial yaw and the true coefficients are bayesaero's
-(``models/space_probe.toml``), so the Mach and alpha_t envelopes differ; the thesis's case
+(``models/space_probe/vehicle.toml``), so the Mach and alpha_t envelopes differ; the thesis's case
 4 reached alpha_t = 14.6 deg, the plan's case 4 stays below 4 deg. The drag subset,
 dominated by the Mach polynomial 1, M, M^2 over Mach 0.9-3, is the least affected (+23 %);
 the Cmq set with the spline weight Da, which acts only above alpha_t = 10 deg (late in

@@ -32,13 +32,13 @@ from campaign_factory import write_minimal_campaign  # noqa: E402
 from mutations import load_or_refuse, toml_mutation  # noqa: E402
 
 from bayesaero import tomlfile  # noqa: E402
-from bayesaero.bayes.priors import PRIORS_DIR, load_prior_tables  # noqa: E402
+from bayesaero.bayes.priors import load_prior_tables  # noqa: E402
 from bayesaero.campaign import load_campaign  # noqa: E402
 from bayesaero.dynamics import INITIAL_STATE_NAMES  # noqa: E402
 from bayesaero.errors import InputError  # noqa: E402
 from bayesaero.predict import cli_states, load_coefficients  # noqa: E402
-from bayesaero.simulate import PLANS_DIR, load_plan  # noqa: E402
-from bayesaero.vehicle import MODELS_DIR, load_vehicle  # noqa: E402
+from bayesaero.simulate import builtin_plan_path, load_plan  # noqa: E402
+from bayesaero.vehicle import MODELS_DIR, PRIORS_FILE, SWEEPS_FOLDER, VEHICLE_FILE, load_vehicle  # noqa: E402
 
 # BAYESAERO_PROPERTY_EXAMPLES=3000 searches deeper (a few minutes); 50 keeps the suite fast.
 SETTINGS = settings(max_examples=int(os.environ.get("BAYESAERO_PROPERTY_EXAMPLES", 50)), deadline=None, database=None,
@@ -56,11 +56,11 @@ radar_dropouts_s = []
 
 
 def _plan_bases() -> dict[str, str]:
-    bf = (PLANS_DIR / "basic-finner.toml").read_text()
+    bf = builtin_plan_path("basic-finner").read_text()
     # A plan whose first trial has a raw-frame magnetometer calibration and dropouts, so
     # that the calibration keys are mutated too.
     raw = bf.replace('noise_magnetometer = 1.0e-7\n', 'noise_magnetometer = 1.0e-7\n' + RAW_TRIAL, 1)
-    return {"basic-finner": bf, "space-probe": (PLANS_DIR / "space-probe.toml").read_text(), "raw": raw}
+    return {"basic-finner": bf, "space-probe": builtin_plan_path("space-probe").read_text(), "raw": raw}
 
 
 PLAN_BASES = _plan_bases()
@@ -69,7 +69,7 @@ PLAN_INSERTS = (
     "misalignment = [[1, 0, 0], [1, 0, 0], [0, 0, 1]]", "offset = [1.0, 2.0]", 'model = "Z9"', 'id = "case1"',
     "magnetometer_dropouts_s = [[0.2, 0.1]]", "radar_dropouts_s = [0.1, 0.2]", "p0_rad_s = 1e400",
     "[coefficients.Clp]\nClp0 = 0.0\nClp1 = 0.0", "[coefficients.CD]\nCD0 = nan", '[atmosphere]\ntemperature_K = 15.0',
-    "[earth_field]\nnorth = 0.0\neast = 0.0\ndown = 0.0", 'vehicle = "../basic_finner.toml"', "spin_fraction = inf",
+    "[earth_field]\nnorth = 0.0\neast = 0.0\ndown = 0.0", 'vehicle = "../basic_finner/vehicle.toml"', "spin_fraction = inf",
 )
 
 
@@ -103,7 +103,7 @@ def test_mutated_plans_are_refused_with_file_line_and_rule(data: st.DataObject) 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "plan.toml"
         bad = data.draw(toml_mutation(text, PLAN_INSERTS))
-        plan = load_or_refuse(load_plan, path, bad, others=(MODELS_DIR / "basic_finner.toml", MODELS_DIR / "space_probe.toml"))
+        plan = load_or_refuse(load_plan, path, bad, others=(MODELS_DIR / "basic_finner" / VEHICLE_FILE, MODELS_DIR / "space_probe" / VEHICLE_FILE))
         if plan is not None:
             assert plan.trials and all(np.all(np.isfinite(t.x0)) for t in plan.trials)
             for t in plan.trials:
@@ -138,7 +138,7 @@ def test_plan_refusals_name_the_key_and_rule(tmp_path: Path, old: str, new: str,
 
 
 # ------------------------------------------------------------------------ vehicles
-VEHICLE_BASES = {name: (MODELS_DIR / f"{name}.toml").read_text() for name in ("basic_finner", "space_probe")}
+VEHICLE_BASES = {name: (MODELS_DIR / name / VEHICLE_FILE).read_text() for name in ("basic_finner", "space_probe")}
 VEHICLE_INSERTS = (
     "[models.Z9]\nmass_kg = 345.2\nxcg_from_nose_m = 0.17\nIx = 4.1e-5\nIy = 1.7e-3\nIz = 1.7e-3",
     "[models.Z9]\nmass_kg = 0.345\nxcg_from_nose_m = 0.17\nIx = 41.0\nIy = 1.7e-3\nIz = 1.7e-3",
@@ -307,7 +307,7 @@ def test_missing_files_are_refused(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------ priors
-PRIOR_BASE = (PRIORS_DIR / "basic_finner_priors.toml").read_text()
+PRIOR_BASE = (MODELS_DIR / "basic_finner" / PRIORS_FILE).read_text()
 PRIOR_INSERTS = (
     "[curves.CX]\nmach = [1.0]\nvalue = [1.0]\nwidth = 1.0", "[curves.Cma]\nmach = [1.0, 2.0]\nvalue = [-20.0]\nwidth = 1.0",
     "xcg_from_nose_m = 0.2", "uncorrelated_fraction = 0.0", "correlation_mach = 0.0", "min_relative_width = -1.0",
@@ -374,7 +374,7 @@ def test_states_and_coefficient_refusals_name_the_key(tmp_path: Path) -> None:
 
 def test_builtin_prior_file_loads() -> None:
     """The built-in prior file is valid."""
-    assert set(load_prior_tables(PRIORS_DIR / "basic_finner_priors.toml")) == {"Cmq"}
+    assert set(load_prior_tables(MODELS_DIR / "basic_finner" / PRIORS_FILE)) == {"Cmq"}
 
 
 # ------------------------------------------------------------------------ sweeps
@@ -391,7 +391,7 @@ def test_mutated_sweep_files_are_refused_with_file_line_and_rule(data: st.DataOb
     names, positive scales) or is refused with file, line or key and rule."""
     from bayesaero.bayes.sweep import load_sweep
 
-    text = (MODELS_DIR / "sweeps" / "prior_sensitivity.toml").read_text()
+    text = (MODELS_DIR / "basic_finner" / SWEEPS_FOLDER / "prior_sensitivity.toml").read_text()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "sweep.toml"
         sweep = load_or_refuse(load_sweep, path, data.draw(toml_mutation(text, SWEEP_INSERTS)))

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from bayesaero.errors import InputError
-from bayesaero.vehicle import MODELS_DIR, load_vehicle
+from bayesaero.vehicle import MODELS_DIR, VEHICLE_FILE, load_vehicle
 
-GOOD = (MODELS_DIR / "basic_finner.toml").read_text()
+GOOD = (MODELS_DIR / "basic_finner" / VEHICLE_FILE).read_text()
 
 
 def _refusal(tmp_path: Path, text: str) -> str:

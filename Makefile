@@ -27,6 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_collinearity.py --out benchmarks/collinearity.json
 	$(BIN)/python benchmarks/bench_fit.py --out benchmarks/fit.json
 	$(BIN)/python benchmarks/bench_bayes.py
+	$(BIN)/python benchmarks/bench_timings.py --out benchmarks/timings.json
 
 clean:
 	rm -rf $(VENV) reports/demo .pytest_cache

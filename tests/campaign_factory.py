@@ -154,3 +154,16 @@ def plan_trial(id: str, model: str, mach0: float, **keys) -> str:
     lines += [f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"' for k, v in keys.items()]
     return "\n".join(lines).replace("'", '"') + "\n"
 
+
+
+def spiky_channel() -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """One magnetometer channel of 10 000 samples at 10 kHz (150 Hz spin, 1e-7 noise) with
+    single-sample spikes next to both ends and in the middle, a huge two-sample spike and a
+    nan run: ``(t, x, spike_indices)``. Shared by the spike test and the timing benchmark."""
+    rng = np.random.default_rng(1)
+    t = np.arange(10000) * 1e-4
+    x = 3e-5 * np.sin(2 * np.pi * 150 * t) + 1e-7 * rng.normal(size=t.size)
+    x[[1, 5000, 9998]] += 3e-6  # next to both ends and in the middle
+    x[7000:7002] += 1e-3  # a huge two-sample spike: its neighbours are not flagged
+    x[3000:3010] = np.nan
+    return t, x, [1, 5000, 7000, 7001, 9998]

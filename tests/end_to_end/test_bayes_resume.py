@@ -61,9 +61,11 @@ def test_sigint_keeps_finished_chain_and_rerun_resumes(campaign, tmp_path):
     assert run["status"] == "running" and run["provenance"]["seed"] == 5
 
     done = subprocess.run(_cli("sample", campaign, "--out", out, *ARGS), capture_output=True, text=True, timeout=900)
-    assert done.returncode in (0, 3), done.stderr[-2000:]
-    assert "resuming" in done.stderr
+    assert "resuming" in done.stderr, done.stderr[-2000:]
     diag = json.loads((out / "diagnostics.json").read_text())
+    # Exit 0 for a converged posterior, 3 with the reasons otherwise: never anything else.
+    assert done.returncode == diag_exit(diag), done.stderr[-2000:]
+    assert diag["converged"] or diag["problems"]
     assert diag["resumed_chains"] == [0]
     assert os.stat(chain0).st_mtime_ns == mtime
     with xr.open_datatree(out / "posterior.nc", engine="h5netcdf") as t:

@@ -165,17 +165,34 @@ def test_identifiability_command_writes_the_report(small_campaign, tmp_path, cap
     assert main(["identifiability", str(small_campaign), "--parameters", "CD9", "--out", str(tmp_path / "x")]) == 2
 
 
-def test_fit_command_says_whether_it_converged(small_campaign, tmp_path, capsys):
-    """Two 0.08 s trials cannot pin a Mach polynomial: the fit must say so (exit 3), and no
-    weight may be reported as determined."""
+def test_fit_command_exits_0_when_the_fit_converges(small_campaign, tmp_path, capsys):
+    """The five Mach-constant weights are pinned by two 0.08 s trials: the fit converges,
+    says so and exits 0, every weight determined (an exit status is about convergence of
+    the optimizer; a weight the data cannot pin is a status, not a failure)."""
     import json
 
     code = main(["fit", str(small_campaign), "--out", str(tmp_path / "fit"), "--parameters", "CD0,Cma0,Cmq0,Cld0,Clp0"])
     doc = json.loads((tmp_path / "fit" / "estimates.json").read_text())
-    assert code == (0 if doc["converged"] else 3)
-    if not doc["converged"]:
-        assert all(p["status"] != "determined" for p in doc["parameters"].values())
-    assert "fit" in capsys.readouterr().out
+    assert code == 0 and doc["converged"] is True
+    assert {n: p["status"] for n, p in doc["parameters"].items()} == dict.fromkeys(["CD0", "Cma0", "Cmq0", "Cld0", "Clp0"], "determined")
+    assert "multiple fit converged" in capsys.readouterr().out
+
+
+def test_fit_command_exits_3_when_the_fit_does_not_converge(small_campaign, tmp_path, capsys, monkeypatch):
+    """The same fit stopped by its evaluation budget (3 residual evaluations: the real
+    optimizer, really not converged) must say so: exit 3, "NOT converged", and no weight
+    reported as determined."""
+    import json
+
+    import bayesaero.pipeline
+
+    run_fit = bayesaero.pipeline.run_fit
+    monkeypatch.setattr(bayesaero.pipeline, "run_fit", lambda *a, **kw: run_fit(*a, options={"max_nfev": 3}, **kw))
+    code = main(["fit", str(small_campaign), "--out", str(tmp_path / "fit"), "--parameters", "CD0,Cma0,Cmq0,Cld0,Clp0"])
+    doc = json.loads((tmp_path / "fit" / "estimates.json").read_text())
+    assert code == 3 and doc["converged"] is False
+    assert all(p["status"] == "not converged" for p in doc["parameters"].values()), doc["parameters"]
+    assert "multiple fit NOT converged" in capsys.readouterr().out
 
 
 def test_check_reports_data_faults(small_campaign, tmp_path, capsys):

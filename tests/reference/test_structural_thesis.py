@@ -5,8 +5,6 @@ with deliberate symmetries."""
 
 from __future__ import annotations
 
-import time
-
 import pytest
 import sympy as sp
 
@@ -51,19 +49,17 @@ def test_space_probe_thesis_parameters():
 
 
 @pytest.mark.parametrize("constants", ["nominal", "generic"])
-def test_space_probe_all_parameters_in_under_a_minute(constants):
+def test_space_probe_all_parameters(constants):
     """All 17 weights of the vehicle file (eq. 3.21 plus Cma0..Cma4), 26 unknowns: still
     no non-identifiable one, at the nominal constants of model A1 and at generic ones. The
-    full test, model building included, is well under the minute the issue allows."""
-    start = time.perf_counter()
+    time, model building included (under the minute the issue allows), is measured by
+    benchmarks/bench_timings.py."""
     v = load_vehicle("space_probe")
     assert v.aero.parameter_names == ("CD0", "CD1", "CD2", "CD3", "CD4", "CD5", "Cma0", "Cma1", "Cma2", "Cma3",
                                       "Cma4", "Cmq0", "Cmq1", "Cmq2", "Cmq3", "Cmq4", "Da")
     F, X, G, theta, U = free_flight_model("space_probe", constants=constants)
     r = observability_test(F, X, G, theta, U, seed=3)
-    elapsed = time.perf_counter() - start
     assert r.identifiable and r.rank == 26
-    assert elapsed < 60.0, elapsed
 
 
 @pytest.mark.parametrize("model", ["A2", "B2"])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -69,12 +68,12 @@ def test_trials_sorted_by_folder_name(tmp_path: Path) -> None:
     assert list(c.trials) == ["a", "b", "c"]
 
 
-def test_load_is_fast_for_10k_rows(tmp_path: Path) -> None:
+def test_loads_10k_rows(tmp_path: Path) -> None:
+    """20 000 rows in two files are read whole (the time, < 0.5 s, is measured by
+    benchmarks/bench_timings.py, not here: a loaded CI machine must not fail a unit test)."""
     camp = write_minimal_campaign(tmp_path / "c", trials=("big",), n_radar=10_000, n_magnetometer=10_000)
-    start = time.perf_counter()
-    load_campaign(camp)
-    # 20k rows in two files; generous bound so that a loaded CI machine does not flake.
-    assert time.perf_counter() - start < 0.5
+    t = load_campaign(camp).trials["big"]
+    assert t.radar.time_s.shape == (10_000,) and t.magnetometer.values.shape == (10_000, 3)
 
 
 def test_accepts_crlf_bom_spaces_and_extra_columns(camp: Path) -> None:

@@ -4,7 +4,6 @@ found, with the right samples named; clean simulated campaigns give no findings.
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -29,7 +28,7 @@ from bayesaero.campaign.faults import (
 )
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 from bayesaero.fit.clock import fitted_clock_offsets
-from tests.campaign_factory import with_mag, with_radar
+from tests.campaign_factory import spiky_channel, with_mag, with_radar
 
 
 @pytest.fixture(scope="module")
@@ -65,12 +64,6 @@ def test_clean_short_coarse_trials_give_no_findings():
     plan = dataclasses.replace(plan, trials=tuple(dataclasses.replace(tp, duration_s=0.1, magnetometer_rate_hz=2000.0)
                                                   for tp in plan.trials))
     assert diagnose(simulate(plan, seed=3)) == []
-
-
-def test_diagnose_is_fast(finner):
-    t = time.perf_counter()
-    diagnose(finner)
-    assert time.perf_counter() - t < 1.0  # five trials of 3001 x 3 + 151 samples
 
 
 # --- 1. gaps ------------------------------------------------------------------------------
@@ -150,16 +143,10 @@ def test_radar_spike_is_named(probe):
 
 
 def test_find_spikes_array_layer_handles_nan_and_edges():
-    rng = np.random.default_rng(1)
-    t = np.arange(10000) * 1e-4
-    x = 3e-5 * np.sin(2 * np.pi * 150 * t) + 1e-7 * rng.normal(size=t.size)
-    x[[1, 5000, 9998]] += 3e-6  # next to both ends and in the middle
-    x[7000:7002] += 1e-3  # a huge two-sample spike: its neighbours are not flagged
-    x[3000:3010] = np.nan
-    start = time.perf_counter()
+    # Its time (< 0.2 s for 10 000 samples) is measured by benchmarks/bench_timings.py.
+    t, x, spikes = spiky_channel()
     flags = find_spikes(x, 15, 6, 7.0, t=t)
-    assert time.perf_counter() - start < 0.2
-    assert list(np.flatnonzero(flags)) == [1, 5000, 7000, 7001, 9998]
+    assert list(np.flatnonzero(flags)) == spikes
 
 
 # --- 3. clipping --------------------------------------------------------------------------

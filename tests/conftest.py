@@ -1,11 +1,13 @@
-"""Shared fixtures: built-in plans and engine cases (compiled kernels are cached on disk)."""
+"""Shared fixtures: built-in plans, their seed-0 campaigns and the space probe's multiple fit,
+each built once per session (campaign arrays are read-only, so sharing them is safe), and
+engine cases. Compiled kernels are cached on disk (``BAYESAERO_CACHE``)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bayesaero.simulate import builtin_plan_path, load_plan
+from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
 
 @pytest.fixture(scope="session")
@@ -16,6 +18,28 @@ def basic_finner_plan():
 @pytest.fixture(scope="session")
 def space_probe_plan():
     return load_plan(builtin_plan_path("space-probe"))
+
+
+@pytest.fixture(scope="session")
+def basic_finner_campaign(basic_finner_plan):
+    """``simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)``, simulated once."""
+    return simulate(basic_finner_plan, seed=0)
+
+
+@pytest.fixture(scope="session")
+def space_probe_campaign(space_probe_plan):
+    """``simulate(load_plan(builtin_plan_path("space-probe")), seed=0)``, simulated once."""
+    return simulate(space_probe_plan, seed=0)
+
+
+@pytest.fixture(scope="session")
+def space_probe_fit(space_probe_campaign, tmp_path_factory):
+    """The ``estimates.json`` document of the space probe's default multiple fit (run once:
+    the posterior tests of the space probe all start from it)."""
+    from bayesaero.fit import fit_campaign
+
+    _, doc, _ = fit_campaign(space_probe_campaign, "multiple", tmp_path_factory.mktemp("space_probe_fit"), None)
+    return doc
 
 
 def plan_case(plan, trial, duration_s=None, radar_hz=None, mag_hz=None):

@@ -19,6 +19,9 @@ import xarray as xr
 from bayesaero.campaign import write_campaign
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
+
 ARGS = ["--draws", "300", "--tune", "300", "--chains", "2", "--cores", "1", "--seed", "5",
         "--parameters", "CD0,Cma0,Cmq0"]
 

@@ -13,6 +13,9 @@ import xarray as xr
 from bayesaero.bayes.sample import sample
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
+
 FREE = ["CD0", "Cma0", "Cmq0"]
 
 

@@ -14,17 +14,18 @@ from bayesaero.bayes import build_model, model_info
 from bayesaero.bayes.laplace import laplace
 from bayesaero.bayes.priors import coefficient_design, envelope_pressure
 from bayesaero.fit import fit_campaign
-from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
 
 #: Posterior probability that counts as "shows": the truth's sign at 95 %.
 SIGN_PROBABILITY = 0.95
 
 
 @pytest.fixture(scope="module")
-def posterior(tmp_path_factory):
-    camp = simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
-    _, doc, _ = fit_campaign(camp, "multiple", tmp_path_factory.mktemp("fit"), None)
-    model = build_model(camp, init=doc)
+def posterior(space_probe_campaign, space_probe_fit):
+    camp = space_probe_campaign
+    model = build_model(camp, init=space_probe_fit)
     return camp, model, laplace(model, draws=2000, seed=0)
 
 
@@ -56,7 +57,7 @@ def test_cmq_stays_inside_its_envelope(posterior):
     assert p["outside"] == 0.0 and p["near_lower"] < 0.05 and p["near_upper"] < 0.05
 
 
-def test_posterior_correlations_reproduce_the_collinearity_findings(posterior, tmp_path):
+def test_posterior_correlations_reproduce_the_collinearity_findings(space_probe_campaign, space_probe_fit):
     """Issue 5 vs issue 3 on the same campaign, all 17 weights free: the drag trio that the
     radar cannot separate well (a posteriori collinearity index of [CD0, CD1, CD2] from
     radar above 100; thesis 158) is strongly correlated in the posterior (|r| > 0.9) and
@@ -65,9 +66,8 @@ def test_posterior_correlations_reproduce_the_collinearity_findings(posterior, t
     from bayesaero.bayes.posterior import identifiability
     from bayesaero.identifiability import analyse
 
-    camp, _, _ = posterior
-    _, doc, _ = fit_campaign(camp, "multiple", tmp_path / "fit", None)
-    model = build_model(camp, init=doc, free="all")
+    camp = space_probe_campaign  # started from the same multiple fit as the posterior above
+    model = build_model(camp, init=space_probe_fit, free="all")
     tree = laplace(model, draws=4000, seed=1, prior_draws=4000)
     names = list(model_info(model).free)
     post = identifiability(tree, names)
@@ -88,7 +88,7 @@ CONTRACTION_MC_MARGIN = 0.1
 PRIOR_DOMINATED_THRESHOLD = 0.1
 
 
-def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(tmp_path):
+def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(basic_finner_campaign, tmp_path):
     """Built-in Basic Finner campaign, all 24 weights free, CFD priors: the weights the a
     posteriori analysis finds insensitive (C1 fails: CLa4, Cmq4 on flights below 11 deg)
     barely contract (Cmq4 least of all, about 0.1: at the prior-dominated threshold; CLa4
@@ -99,7 +99,7 @@ def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(tmp_path):
     from bayesaero.bayes.posterior import identifiability
     from bayesaero.identifiability import analyse
 
-    camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
+    camp = basic_finner_campaign
     _, doc, _ = fit_campaign(camp, "multiple", tmp_path / "fit", None)
     model = build_model(camp, init=doc, free="all")
     tree = laplace(model, draws=4000, seed=1, prior_draws=4000)

@@ -7,7 +7,12 @@ files and says what it found, not the numbers of the benchmark (benchmarks/bayes
 
 import json
 
+import pytest
+
 from bayesaero.cli import main
+
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
 
 
 def test_demo_runs_every_stage(tmp_path, capsys):

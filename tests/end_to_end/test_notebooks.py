@@ -10,6 +10,9 @@ from pathlib import Path
 
 import pytest
 
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
+
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.ipynb"))
 
 

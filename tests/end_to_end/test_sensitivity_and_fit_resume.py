@@ -14,6 +14,9 @@ from bayesaero.campaign import write_campaign
 from bayesaero.cli import main
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
+
 SWEEP = """
 method = "laplace"
 draws = 800

@@ -69,8 +69,8 @@ THESIS_CMQ_GAMMA = 185.0
 
 
 @pytest.fixture(scope="module")
-def campaign(space_probe_plan):
-    return simulate(space_probe_plan, seed=0)
+def campaign(space_probe_campaign):
+    return space_probe_campaign
 
 
 @pytest.fixture(scope="module")

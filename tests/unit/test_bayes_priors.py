@@ -7,7 +7,6 @@ import pytest
 
 from bayesaero.bayes.priors import (FlightEnvelope, coefficient_design, curve_prior, default_aero_prior,
                                     envelope_pressure, envelopes, x0_prior)
-from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 from bayesaero.vehicle import load_vehicle
 
 
@@ -55,8 +54,8 @@ def test_coefficient_design_reproduces_evaluate():
     np.testing.assert_allclose(G @ v.aero.vector, v.aero.evaluate("Cmq", m, a))
 
 
-def test_x0_prior_holds_the_truth():
-    camp = simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
+def test_x0_prior_holds_the_truth(basic_finner_campaign):
+    camp = basic_finner_campaign
     for t in camp.trials.values():
         p = x0_prior(t, camp.vehicle, camp.vehicle.aero)
         z = (t.truth_x0 - p.mean) / p.sd

@@ -32,13 +32,13 @@ from tests.campaign_factory import spiky_channel, with_mag, with_radar
 
 
 @pytest.fixture(scope="module")
-def finner():
-    return simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
+def finner(basic_finner_campaign):
+    return basic_finner_campaign
 
 
 @pytest.fixture(scope="module")
-def probe():
-    return simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
+def probe(space_probe_campaign):
+    return space_probe_campaign
 
 
 

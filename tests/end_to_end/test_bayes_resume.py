@@ -22,7 +22,11 @@ from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 #: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
 pytestmark = pytest.mark.slow
 
-ARGS = ["--draws", "300", "--tune", "300", "--chains", "2", "--cores", "1", "--seed", "5",
+#: Draws per chain: what is checked is the bookkeeping of chains (kept, reused, merged), not
+#: the posterior's quality (test_bayes_sample.py, benchmarks/bench_bayes.py); chain 1 still
+#: compiles its sampler before drawing, which leaves the interrupt its window.
+DRAWS = 100
+ARGS = ["--draws", str(DRAWS), "--tune", str(DRAWS), "--chains", "2", "--cores", "1", "--seed", "5",
         "--parameters", "CD0,Cma0,Cmq0"]
 
 
@@ -58,7 +62,7 @@ def test_sigint_keeps_finished_chain_and_rerun_resumes(campaign, tmp_path):
     assert not (out / "chains" / "chain_1.nc").exists()
     assert not list(out.rglob("*.tmp")) and not list(out.rglob(".*tmp*"))
     with xr.open_datatree(chain0, engine="h5netcdf") as t:
-        assert t["posterior"].sizes["draw"] == 300
+        assert t["posterior"].sizes["draw"] == DRAWS
     mtime = os.stat(chain0).st_mtime_ns
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "running" and run["provenance"]["seed"] == 5
@@ -72,7 +76,7 @@ def test_sigint_keeps_finished_chain_and_rerun_resumes(campaign, tmp_path):
     assert diag["resumed_chains"] == [0]
     assert os.stat(chain0).st_mtime_ns == mtime
     with xr.open_datatree(out / "posterior.nc", engine="h5netcdf") as t:
-        assert t["posterior"].sizes["chain"] == 2 and t["posterior"].sizes["draw"] == 300
+        assert t["posterior"].sizes["chain"] == 2 and t["posterior"].sizes["draw"] == DRAWS
     est = json.loads((out / "estimates.json").read_text())
     assert est["provenance"]["seed"] == 5 and "bayesaero" in est["provenance"]
     assert json.loads((out / "run.json").read_text())["status"] == "complete"

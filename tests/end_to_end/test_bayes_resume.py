@@ -51,9 +51,14 @@ def test_sigint_keeps_finished_chain_and_rerun_resumes(campaign, tmp_path):
     proc = subprocess.Popen(_cli("sample", campaign, "--out", out, *ARGS), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     chain0 = out / "chains" / "chain_0.nc"
-    deadline = time.time() + 600
+    # A safety net, not a speed check: on a loaded 2-core machine with empty caches the first
+    # chain (engine, logp and sampler compiled) took over 600 s.
+    deadline = time.time() + 1800
     while not chain0.exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.05)
+    if proc.poll() is None and not chain0.exists():
+        proc.kill()
+        pytest.fail("chain 0 was not finished after 1800 s: nothing to interrupt after it")
     assert proc.poll() is None, "the run ended before it could be interrupted: " + proc.stderr.read()[-2000:]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)

@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test bench setup clean
+.PHONY: demo test test-fast bench setup clean
 
 setup: $(STAMP)
 
@@ -24,11 +24,16 @@ test: $(STAMP)
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q
 
+# Everything but the long end-to-end runs (tests marked slow: posteriors, the demo, notebooks).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m 'not slow'
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
 	$(BIN)/python benchmarks/bench_collinearity.py --out benchmarks/collinearity.json
 	$(BIN)/python benchmarks/bench_fit.py --out benchmarks/fit.json
 	$(BIN)/python benchmarks/bench_bayes.py
+	$(BIN)/python benchmarks/bench_timings.py --out benchmarks/timings.json
 
 clean:
 	rm -rf $(VENV) reports/demo .pytest_cache

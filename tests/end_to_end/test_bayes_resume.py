@@ -19,7 +19,14 @@ import xarray as xr
 from bayesaero.campaign import write_campaign
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
-ARGS = ["--draws", "300", "--tune", "300", "--chains", "2", "--cores", "1", "--seed", "5",
+#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
+
+#: Draws per chain: what is checked is the bookkeeping of chains (kept, reused, merged), not
+#: the posterior's quality (test_bayes_sample.py, benchmarks/bench_bayes.py); chain 1 still
+#: compiles its sampler before drawing, which leaves the interrupt its window.
+DRAWS = 100
+ARGS = ["--draws", str(DRAWS), "--tune", str(DRAWS), "--chains", "2", "--cores", "1", "--seed", "5",
         "--parameters", "CD0,Cma0,Cmq0"]
 
 
@@ -44,9 +51,14 @@ def test_sigint_keeps_finished_chain_and_rerun_resumes(campaign, tmp_path):
     proc = subprocess.Popen(_cli("sample", campaign, "--out", out, *ARGS), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     chain0 = out / "chains" / "chain_0.nc"
-    deadline = time.time() + 600
+    # A safety net, not a speed check: on a loaded 2-core machine with empty caches the first
+    # chain (engine, logp and sampler compiled) took over 600 s.
+    deadline = time.time() + 1800
     while not chain0.exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.05)
+    if proc.poll() is None and not chain0.exists():
+        proc.kill()
+        pytest.fail("chain 0 was not finished after 1800 s: nothing to interrupt after it")
     assert proc.poll() is None, "the run ended before it could be interrupted: " + proc.stderr.read()[-2000:]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
@@ -55,19 +67,21 @@ def test_sigint_keeps_finished_chain_and_rerun_resumes(campaign, tmp_path):
     assert not (out / "chains" / "chain_1.nc").exists()
     assert not list(out.rglob("*.tmp")) and not list(out.rglob(".*tmp*"))
     with xr.open_datatree(chain0, engine="h5netcdf") as t:
-        assert t["posterior"].sizes["draw"] == 300
+        assert t["posterior"].sizes["draw"] == DRAWS
     mtime = os.stat(chain0).st_mtime_ns
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "running" and run["provenance"]["seed"] == 5
 
     done = subprocess.run(_cli("sample", campaign, "--out", out, *ARGS), capture_output=True, text=True, timeout=900)
-    assert done.returncode in (0, 3), done.stderr[-2000:]
-    assert "resuming" in done.stderr
+    assert "resuming" in done.stderr, done.stderr[-2000:]
     diag = json.loads((out / "diagnostics.json").read_text())
+    # Exit 0 for a converged posterior, 3 with the reasons otherwise: never anything else.
+    assert done.returncode == diag_exit(diag), done.stderr[-2000:]
+    assert diag["converged"] or diag["problems"]
     assert diag["resumed_chains"] == [0]
     assert os.stat(chain0).st_mtime_ns == mtime
     with xr.open_datatree(out / "posterior.nc", engine="h5netcdf") as t:
-        assert t["posterior"].sizes["chain"] == 2 and t["posterior"].sizes["draw"] == 300
+        assert t["posterior"].sizes["chain"] == 2 and t["posterior"].sizes["draw"] == DRAWS
     est = json.loads((out / "estimates.json").read_text())
     assert est["provenance"]["seed"] == 5 and "bayesaero" in est["provenance"]
     assert json.loads((out / "run.json").read_text())["status"] == "complete"

@@ -376,7 +376,7 @@ def _design_parser(sub) -> None:
                                    "trials; writes design.json, report.html, coverage.png. Interrupted runs resume.")
     p.add_argument("campaign", help="campaign folder")
     p.add_argument("--candidates", required=True, type=existing_file,
-                   help="candidate file (TOML; examples in models/candidates/)")
+                   help="candidate file (TOML; examples in models/<vehicle>/candidates/)")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--fit", help="folder (or estimates.json) of a multiple fit: the current estimate")
     source.add_argument("--posterior", help="folder of a `bayesaero sample` run: scores averaged over its draws")

@@ -6,13 +6,13 @@ Usage::
     python benchmarks/bench_design.py [--out benchmarks/design.json] [--workers 2] [--skip-refit]
 
 1. **Basic Finner** (built-in campaign, seed 0): multiple fit; ``bayesaero design`` from
-   that fit with ``models/candidates/basic-finner.toml`` (new Mach numbers 1.3 and 2.2,
+   that fit with ``models/basic_finner/candidates/next_shots.toml`` (new Mach numbers 1.3 and 2.2,
    repeats of case3 and case4, the aft-c.g. model at larger yaw), targets the Mach terms
    ``CD1, CD2, CLa1, Clp1, Cld1, Cma1, Cma2, Cmq1``. The top-ranked shot is added to the
    plan (same seed: the five existing trials keep their noise), the campaign simulated
    again and refitted; for every target, the fitted sd ratio (after / before) is compared
    with the predicted one (criterion: within 15 %).
-2. **Space probe** (built-in campaign, truth): candidates ``models/candidates/space-probe.toml``
+2. **Space probe** (built-in campaign, truth): candidates ``models/space_probe/candidates/next_shots.toml``
    (sabot angle 3-15 deg, other Mach numbers, a repeat), weights with the incidence terms
    of Cmq and the spline weight ``Da``; the rank of the larger sabot angles for ``Cmq3``,
    ``Cmq4``, ``Da`` and for the D criterion.
@@ -64,7 +64,7 @@ def basic_finner(work: Path, workers: int, refit: bool) -> dict:
     plan = load_plan(builtin_plan_path("basic-finner"))
     campaign = simulate(plan, seed=0)
     before = _fit_sd(campaign, work / "fit-before")
-    cand_file = ROOT / "models/candidates/basic-finner.toml"
+    cand_file = ROOT / "models/basic_finner/candidates/next_shots.toml"
     t = time.perf_counter()
     doc = run_design(campaign, cand_file, work / "design", fit=work / "fit-before", targets=MACH_TERMS,
                      scheduler="local", workers=workers, progress=False)
@@ -102,7 +102,7 @@ def space_probe(work: Path, workers: int) -> dict:
     from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
     campaign = simulate(load_plan(builtin_plan_path("space-probe")), seed=0)
-    cand_file = ROOT / "models/candidates/space-probe.toml"
+    cand_file = ROOT / "models/space_probe/candidates/next_shots.toml"
     ranks = {}
     docs = {}
     for crit, targets in (("targets", PROBE_TARGETS), ("D", None)):
@@ -126,7 +126,7 @@ def timing(work: Path, workers: int) -> dict:
     from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
     campaign = simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)
-    cand_file = ROOT / "models/candidates/basic-finner.toml"
+    cand_file = ROOT / "models/basic_finner/candidates/next_shots.toml"
     out = {}
     for sched, k in (("none", 1), ("local", workers)):
         t = time.perf_counter()

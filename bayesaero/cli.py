@@ -180,7 +180,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
         check_parameters(free, campaign.vehicle)
     if args.init is not None:
-        from .bayes.model import read_init
+        from .problem import read_init
 
         read_init(args.init)
     out = Path(args.out)

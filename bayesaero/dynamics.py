@@ -14,15 +14,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-#: The 12 states, in order.
-STATES: tuple[str, ...] = ("V", "alpha", "beta", "p", "q", "r", "phi", "theta", "psi", "xE", "yE", "zE")
-#: States whose initial values are estimated (positions do not affect the outputs).
-DYNAMIC_STATES: tuple[str, ...] = STATES[:9]
-#: Names of the estimated initial conditions x0.
-INITIAL_STATE_NAMES: tuple[str, ...] = tuple(f"{s}0" for s in DYNAMIC_STATES)
-#: Units of the states, for labels and files.
-STATE_UNITS = {"V": "m/s", "alpha": "rad", "beta": "rad", "p": "rad/s", "q": "rad/s", "r": "rad/s",
-               "phi": "rad", "theta": "rad", "psi": "rad", "xE": "m", "yE": "m", "zE": "m"}
+from .names import DYNAMIC_STATES, INITIAL_STATE_NAMES, STATE_UNITS, STATES  # noqa: F401 (the model's names)
+
 #: Standard gravity, m/s^2 (MODEL.md).
 GRAVITY = 9.8066
 

@@ -9,7 +9,6 @@ or a TOML file with one table per trial (``[case1]`` ``V0 = ...``, SI and rad).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -19,9 +18,10 @@ import numpy as np
 
 from .aero import AeroDescription
 from .campaign import Campaign, MagnetometerSeries, Noise, RadarSeries
-from .dynamics import INITIAL_STATE_NAMES
+from .names import INITIAL_STATE_NAMES
 from .engine import FlightCase, Solution, solve
 from .errors import InputError, Problem, ProblemCollector
+from .problem.estimates import initial_state_estimates, load_json
 from .tomlfile import TomlDocument
 
 
@@ -51,19 +51,6 @@ def _finite_number(value: object) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _read_json(path: Path) -> object:
-    if not path.is_file():
-        raise InputError(Problem(str(path), "must be a file, got a folder" if path.is_dir() else "file is missing"))
-    try:
-        return json.loads(path.read_bytes().decode("utf-8-sig"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(Problem(str(path), f"cannot be read as UTF-8 text ({exc})")) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(Problem(str(path), f"is not valid JSON: {exc.msg}", exc.lineno)) from None
-    except RecursionError:
-        raise InputError(Problem(str(path), "is not valid JSON: nested too deeply")) from None
-
-
 def load_states(path: str | Path, campaign: Campaign) -> dict[str, np.ndarray]:
     """Initial states per trial from ``estimates.json`` or a TOML table per trial.
 
@@ -73,12 +60,10 @@ def load_states(path: str | Path, campaign: Campaign) -> dict[str, np.ndarray]:
     path = Path(path)
     problems = ProblemCollector()
     if path.suffix == ".json":
-        data = _read_json(path)
-        trials = data.get("trials") if isinstance(data, Mapping) else None
-        if not isinstance(trials, Mapping):
+        data = load_json(path)
+        if not isinstance(data, Mapping) or not isinstance(data.get("trials"), Mapping):
             raise InputError(Problem(str(path), "not a results file: needs an object trials.<id>.<state>.estimate", key="trials"))
-        raw: Mapping = {tid: {n: v.get("estimate") if isinstance(v, Mapping) else v for n, v in t.items()}
-                        if isinstance(t, Mapping) else t for tid, t in trials.items()}
+        raw: Mapping = initial_state_estimates(data)
         prefix, suffix = "trials.", ".estimate"
         line_of = lambda key: None  # noqa: E731
     else:

@@ -17,11 +17,12 @@ A vehicle description is one file in ``models/`` (or any path)::
     [coefficients.CD]             # DATA_FORMAT.md coefficient tables
     CD0 = 1.3
 
-Adding a vehicle means adding such a file, not code. Two more tables are checked here
-and kept in :attr:`Vehicle.extra` for the analyses that read them: ``[envelope.<C>]``
-(``lower``/``upper`` bounds of a coefficient, numbers or lists over ``mach``) and
-``[fit] parameters`` (the weights estimated by default). Any other key is refused (a
-typo must not be ignored silently).
+Adding a vehicle means adding such a file, not code. Two more tables are checked here:
+``[envelope.<C>]`` (``lower``/``upper`` bounds of a coefficient, numbers or lists over
+``mach``), parsed once into :class:`Envelope` (:attr:`Vehicle.envelopes`) for the fit's
+penalty and the posterior's constraint alike, and ``[fit] parameters`` (the weights
+estimated by default, kept in :attr:`Vehicle.extra`). Any other key is refused (a typo
+must not be ignored silently).
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .aero import AeroDescription, split_parameter_name
 from .errors import InputError, Problem, ProblemCollector
@@ -95,6 +98,57 @@ class MassProperties:
 
 
 @dataclass(frozen=True)
+class Envelope:
+    """Lower and upper bound of one coefficient over Mach (``[envelope.<C>]``), checked.
+
+    The bounds hold at every total angle of attack. Either both are constants (``mach``
+    empty) or they are given at the increasing Mach numbers ``mach`` and interpolated
+    linearly between them (held constant beyond the ends, as :func:`numpy.interp`).
+
+    Attributes
+    ----------
+    coefficient : str
+        ``"Cmq"``, ...
+    lower, upper : tuple of float
+        One value each (constant bounds) or one per ``mach`` point; ``lower < upper``
+        everywhere. Unit of the coefficient.
+    mach : tuple of float
+        Empty for constant bounds.
+    """
+
+    coefficient: str
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    mach: tuple[float, ...] = ()
+
+    @property
+    def is_constant(self) -> bool:
+        """Both bounds are single numbers."""
+        return not self.mach
+
+    def bounds(self, mach: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bound at the Mach numbers ``mach`` (array of the same shape)."""
+        m = np.asarray(mach, float)
+        if self.is_constant:
+            return np.full(m.shape, self.lower[0]), np.full(m.shape, self.upper[0])
+        xs = np.asarray(self.mach, float)
+        return np.interp(m, xs, np.asarray(self.lower, float)), np.interp(m, xs, np.asarray(self.upper, float))
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form as in the vehicle file: numbers for constant bounds, else lists with ``mach``."""
+        if self.is_constant:
+            return {"lower": self.lower[0], "upper": self.upper[0]}
+        return {"lower": list(self.lower), "upper": list(self.upper), "mach": list(self.mach)}
+
+    def describe(self) -> str:
+        """``[lower, upper]`` for messages (ranges over Mach for per-Mach bounds)."""
+        if self.is_constant:
+            return f"[{self.lower[0]:g}, {self.upper[0]:g}]"
+        return (f"[{min(self.lower):g} ... {max(self.lower):g}, {min(self.upper):g} ... {max(self.upper):g}] "
+                f"over Mach {self.mach[0]:g}-{self.mach[-1]:g}")
+
+
+@dataclass(frozen=True)
 class Vehicle:
     """A vehicle description.
 
@@ -110,8 +164,10 @@ class Vehicle:
     models : dict of MassProperties
     aero : AeroDescription
         Nominal coefficient tables.
+    envelopes : dict of Envelope
+        Coefficient -> its ``[envelope.<C>]`` bounds (checked against ``aero``).
     extra : dict
-        Every other table of the file (priors, envelopes), untouched.
+        Every other table of the file (``[fit]``), untouched.
     path : Path or None
     """
 
@@ -124,10 +180,21 @@ class Vehicle:
     description: str = ""
     extra: Mapping[str, Any] = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)
+    envelopes: Mapping[str, Envelope] = field(default_factory=dict)
 
     @property
     def reference_area_m2(self) -> float:
         return math.pi * self.diameter_m**2 / 4.0
+
+    def cg_offset(self, model: MassProperties) -> float:
+        """``(Xcg_model - Xcg_ref) / d``: calibres the model's c.g. lies aft of the reference c.g.
+
+        The one c.g. transfer of the package: the engine moves the static moments with it
+        (``Cma(cg) = Cma(ref) + CNa (Xcg - Xref)/d``, MODEL.md and
+        :func:`bayesaero.stability.cma_at_cg`), and every analysis that reports or pools
+        moments about a model's own c.g. takes the offset from here.
+        """
+        return (model.xcg_from_nose_m - self.xcg_ref_from_nose_m) / model.diameter_m
 
     def model(self, name: str) -> MassProperties:
         try:
@@ -268,12 +335,13 @@ def load_vehicle(name_or_path: str | os.PathLike, relative_to: Path | None = Non
         problems.add(path, "must be a non-empty string", doc.line_of("name"), "name")
     if not isinstance(data.get("description", ""), str):
         problems.add(path, "must be a string", doc.line_of("description"), "description")
-    _check_other_tables(doc, data, aero, problems)
+    envelopes = _check_other_tables(doc, data, aero, problems)
     problems.raise_if_any()
-    extra = {k: v for k, v in data.items() if k not in ("name", "description", "reference", "models", "coefficients")}
+    extra = {k: v for k, v in data.items()
+             if k not in ("name", "description", "reference", "models", "coefficients", "envelope")}
     return Vehicle(
         name=name, diameter_m=d, length_m=length, xcg_ref_from_nose_m=xcg_ref, models=models, aero=aero,
-        description=str(data.get("description", "")), extra=extra, path=path,
+        description=str(data.get("description", "")), extra=extra, path=path, envelopes=envelopes,
     )
 
 
@@ -293,12 +361,15 @@ def _finite_list(value: Any) -> list[float] | None:
     return out if all(math.isfinite(v) for v in out) else None
 
 
-def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDescription, problems: ProblemCollector) -> None:
+def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDescription,
+                        problems: ProblemCollector) -> dict[str, Envelope]:
     """Unknown top-level keys, ``[envelope.<C>]`` bounds and ``[fit] parameters``, with their lines.
 
     An envelope gives ``lower`` and ``upper`` as numbers, or as lists over an increasing
-    ``mach`` list of the same length, with ``lower < upper`` everywhere.
+    ``mach`` list of the same length, with ``lower < upper`` everywhere. Returns the
+    envelopes that pass.
     """
+    out: dict[str, Envelope] = {}
     doc.check_keys(problems, data, _VEHICLE_KEYS)
     envelope = data.get("envelope")
     if envelope is not None and not isinstance(envelope, Mapping):
@@ -332,6 +403,10 @@ def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDe
                 lo, hi = (b if isinstance(b, list) else [b] * len(mach or [0]) for b in bounds)
                 if not all(a < b for a, b in zip(lo, hi)):
                     problems.add(doc.path, "needs lower < upper", doc.line_of(key), key)
+                elif mach is None:
+                    out[c] = Envelope(c, (float(lo[0]),), (float(hi[0]),))
+                else:
+                    out[c] = Envelope(c, tuple(map(float, lo)), tuple(map(float, hi)), tuple(mach))
     fit = data.get("fit")
     if fit is not None and not isinstance(fit, Mapping):
         problems.add(doc.path, "must be a table", doc.line_of("fit"), "fit")
@@ -348,6 +423,7 @@ def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDe
                                  doc.line_of("fit.parameters"), "fit.parameters")
                 if len(set(names)) != len(names):
                     problems.add(doc.path, "a parameter is given twice", doc.line_of("fit.parameters"), "fit.parameters")
+    return out
 
 
 #: Term keys fitted by default: the Mach polynomial.

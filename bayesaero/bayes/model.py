@@ -53,10 +53,12 @@ import numpy as np
 import pymc as pm
 import pytensor.tensor as pt
 
-from ..dynamics import INITIAL_STATE_NAMES, euler_to_dcm_EB
+from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4, solve
-from .op import SIGMA_COLUMNS, CampaignLogLik, TrialData, build_trial_data
-from .priors import AeroPrior, Envelope, FlightEnvelope, StatePrior, aero_prior, envelopes, x0_prior
+from ..problem import (LaunchDirection, TrialData, initial_state_estimates, launch_direction_logp, parameter_estimates,
+                       parameter_sds, read_init)
+from .op import SIGMA_COLUMNS, CampaignLogLik
+from .priors import AeroPrior, EnvelopeGrid, FlightEnvelope, StatePrior, aero_prior, envelopes, x0_prior
 
 #: Revision of the model's formulas, part of every chain checkpoint's fingerprint: raise it
 #: when a change of this module changes the density, so that no chain of the old model is
@@ -99,7 +101,7 @@ class ModelInfo:
     op : CampaignLogLik
     sigma : ndarray (n_trial, 4) or None
         Fixed noise scales (None when estimated).
-    envelopes : list of Envelope
+    envelopes : list of EnvelopeGrid
     hierarchy : dict
         Parameter -> model index per trial (empty without hierarchy).
     hierarchy_basis : dict
@@ -122,7 +124,7 @@ class ModelInfo:
     trials: list[TrialData]
     op: CampaignLogLik
     sigma: np.ndarray | None
-    envelopes: list[Envelope]
+    envelopes: list[EnvelopeGrid]
     hierarchy: dict[str, list[int]] = field(default_factory=dict)
     model_names: tuple[str, ...] = ()
     start_source: str = ""
@@ -134,36 +136,6 @@ class ModelInfo:
 
 
 _INFO: dict[int, ModelInfo] = {}
-
-#: 1-sigma of the launch direction (flight-path elevation and azimuth) about the gun's
-#: elevation and azimuth, rad: the jump of a fin-stabilized projectile is a fraction of a degree.
-LAUNCH_DIRECTION_SD = math.radians(0.5)
-
-
-def flight_path_angles(x0, xp=np):
-    """Elevation (up positive) and azimuth of the velocity at launch from the initial state, rad.
-
-    The magnetometer alone leaves the attitude free to rotate about H_E; the gun's
-    direction (known to a fraction of a degree) ties the velocity, and with alpha0, beta0
-    from the yaw motion, the attitude.
-    """
-    a, b, phi, th, psi = x0[1], x0[2], x0[6], x0[7], x0[8]
-    u = [xp.cos(a) * xp.cos(b), xp.sin(b), xp.sin(a) * xp.cos(b)]
-    T = euler_to_dcm_EB(phi, th, psi, xp)
-    v = [T[i][0] * u[0] + T[i][1] * u[1] + T[i][2] * u[2] for i in range(3)]
-    return xp.arcsin(-v[2]), xp.arctan2(v[1], v[0])
-
-
-def _direction_precision(x0: np.ndarray) -> np.ndarray:
-    """Linearized precision (9x9) of the launch-direction prior at one initial state."""
-    f0 = np.array(flight_path_angles(x0))
-    J = np.zeros((2, 9))
-    for j in range(9):
-        dx = np.zeros(9)
-        dx[j] = 1e-6
-        J[:, j] = (np.array(flight_path_angles(x0 + dx)) - f0) / 1e-6
-    return J.T @ J / LAUNCH_DIRECTION_SD**2
-
 
 def hierarchy_basis(models: Sequence, parameter: str, vehicle, shared: np.ndarray | None = None) -> np.ndarray:
     """Orthonormal basis (n_model, k) of the per-model deviations of ``parameter``.
@@ -230,59 +202,17 @@ def model_info(model: pm.Model) -> ModelInfo:
     return _INFO[id(model)]
 
 
-def read_init(init: str | Path | Mapping[str, Any] | None) -> dict | None:
-    """An ``estimates.json`` (path, folder holding one, or dict) as a dict; None passes."""
-    if init is None or isinstance(init, Mapping):
-        return None if init is None else dict(init)
-    import json
-
-    from ..errors import InputError, Problem
-
-    p = Path(init)
-    if p.is_dir():
-        p = p / "estimates.json"
-    where = str(p)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(Problem(where, f"--init: cannot read: {exc.strerror or exc}")) from None
-    except ValueError as exc:  # also UnicodeDecodeError
-        raise InputError(Problem(where, f"--init: not valid JSON (an estimates.json of a fit is expected): {exc}")) from None
-    if not isinstance(doc, dict):
-        raise InputError(Problem(where, "--init: must be a JSON object (an estimates.json of a fit)"))
-    problems = []
-
-    def check(entry: Any, key: str) -> None:
-        v = entry.get("estimate") if isinstance(entry, Mapping) else None
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > 1e300 or not math.isfinite(v):
-            problems.append(Problem(where, "--init: needs a finite number 'estimate'", key=f"{key}.estimate"))
-
-    for group in ("parameters", "trials"):
-        if not isinstance(doc.get(group, {}), Mapping):
-            problems.append(Problem(where, "--init: must be an object", key=group))
-    for n, e in (doc.get("parameters") if isinstance(doc.get("parameters"), Mapping) else {}).items():
-        check(e, f"parameters.{n}")
-    for tid, t in (doc.get("trials") if isinstance(doc.get("trials"), Mapping) else {}).items():
-        if not isinstance(t, Mapping):
-            problems.append(Problem(where, "--init: must be an object of initial states", key=f"trials.{tid}"))
-            continue
-        for s in INITIAL_STATE_NAMES:
-            if s in t:
-                check(t[s], f"trials.{tid}.{s}")
-    if problems:
-        raise InputError(problems)
-    return doc
-
-
 def laplace_covariance(trials: Sequence[TrialData], aero, values: np.ndarray, x0: np.ndarray, sigma: np.ndarray,
                        free_idx: np.ndarray, prior_prec_aero: np.ndarray, x0_sd: np.ndarray,
-                       extra: Sequence[tuple[int, np.ndarray]] = (), extra_sd: Sequence[float] = ()) -> np.ndarray:
+                       launch: Sequence[LaunchDirection], extra: Sequence[tuple[int, np.ndarray]] = (),
+                       extra_sd: Sequence[float] = ()) -> np.ndarray:
     """Gauss-Newton posterior covariance at the start point, order (free weights, extra, x0 per trial).
 
     ``inv(J^T W J + prior precision)`` over the free weights, the hierarchical deviation
     coordinates ``extra`` (``(free column, coefficient per trial)``: the coordinate moves
     that free weight of trial i by ``coefficient[i]``; prior sd ``extra_sd``) and every
-    trial's x0, with J the engine's output sensitivities (missing samples dropped).
+    trial's x0, with J the engine's output sensitivities (missing samples dropped); the
+    x0 prior and each trial's launch-direction term (``launch``) add their precision.
     """
     n_f, n_t, n_e = free_idx.size, len(trials), len(extra)
     n_a = n_f + n_e
@@ -305,7 +235,7 @@ def laplace_covariance(trials: Sequence[TrialData], aero, values: np.ndarray, x0
         P[np.ix_(sl, sl)] += F
         blk = n_a + 9 * i + np.arange(9)
         P[blk, blk] += 1.0 / x0_sd[i] ** 2
-        P[np.ix_(blk, blk)] += _direction_precision(x0[i])
+        P[np.ix_(blk, blk)] += launch[i].precision(x0[i])
     # Scale to unit diagonal before inverting: the blocks differ by many orders of magnitude.
     d = 1.0 / np.sqrt(np.diag(P))
     C = np.linalg.pinv(P * d[:, None] * d[None, :], hermitian=True) * d[:, None] * d[None, :]
@@ -403,14 +333,14 @@ def build_model(
     source = "nominal weights; trial truths where known, else range-knowledge prior means"
     if est is not None:
         source = "least-squares estimates (init)"
-        for n, e in est.get("parameters", {}).items():
+        for n, v in parameter_estimates(est).items():
             if n in names:
-                values[names.index(n)] = float(e["estimate"])
+                values[names.index(n)] = v
+        states = initial_state_estimates(est)
         for i, t in enumerate(trial_list):
-            tr = est.get("trials", {}).get(t.id, {})
             for j, s in enumerate(INITIAL_STATE_NAMES):
-                if s in tr:
-                    x0[i, j] = float(tr[s]["estimate"])
+                if states.get(t.id, {}).get(s) is not None:
+                    x0[i, j] = float(states[t.id][s])
 
     # Noise scales.
     known = [t.noise.is_known for t in trial_list]
@@ -421,8 +351,10 @@ def build_model(
     if noise == "fixed" and not all(known):
         raise ValueError("noise='fixed' needs the noise of every trial (trial.noise)")
 
-    trials = [build_trial_data(t, vehicle, aero, x0[i], values, (nominal_sigma[i, 0], nominal_sigma[i, 1]),
-                               step_s=(step_s or {}).get(t.id)) for i, t in enumerate(trial_list)]
+    trials = [TrialData.of_trial(t, vehicle, sigma_radar=nominal_sigma[i, 0], sigma_magnetometer=nominal_sigma[i, 1],
+                                 x0=x0[i]).with_calibrated_step(aero, x0[i], values, step_s=(step_s or {}).get(t.id))
+              for i, t in enumerate(trial_list)]
+    launch = [LaunchDirection.of_trial(t) for t in trial_list]
     op = CampaignLogLik(trials, aero, nu=nu if likelihood == "student_t" else 0.0)
 
     if isinstance(priors, AeroPrior):
@@ -464,14 +396,14 @@ def build_model(
                 extra.append((free.index(n), B[m_idx, k]))
                 extra_sd.append(tau_scale[n])
     cov = laplace_covariance(trials, aero, values, x0, nominal_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
-                             extra, extra_sd)
+                             launch, extra, extra_sd)
     if est is not None:
         # Trust the fit's marginal sds where it gives them (same correlation structure).
         sd_fit = np.sqrt(np.diag(cov)).copy()
+        sds = parameter_sds(est)
         for j, n in enumerate(free):
-            sd = est.get("parameters", {}).get(n, {}).get("sd")
-            if sd and np.isfinite(sd) and sd > 0:
-                sd_fit[j] = float(sd)
+            if n in sds:
+                sd_fit[j] = sds[n]
         d = np.sqrt(np.diag(cov))
         cov = cov / np.outer(d, d) * np.outer(sd_fit, sd_fit)
     n_f = free_idx.size
@@ -496,10 +428,9 @@ def build_model(
         x0_v = pm.Deterministic("x0", phys[n_f + n_c:].reshape(x0.shape), dims=("trial", "state"))
         pm.Potential("aero_prior", pm.logp(pm.MvNormal.dist(prior.mean, prior.cov), theta_free))
         pm.Potential("x0_prior", pm.logp(pm.Normal.dist(np.array([p.mean for p in xps]), x0_sd), x0_v).sum())
-        gam, chi = flight_path_angles([x0_v[:, j] for j in range(9)], pt)
-        gun = np.array([[math.radians(t.launch.elevation_deg), math.radians(t.launch.azimuth_deg)] for t in trial_list])
+        gun = np.array([[ld.elevation, ld.azimuth] for ld in launch])
         pm.Potential("launch_direction_prior",
-                     pm.logp(pm.Normal.dist(gun, LAUNCH_DIRECTION_SD), pt.stack([gam, chi], axis=1)).sum())
+                     launch_direction_logp([x0_v[:, j] for j in range(9)], gun[:, 0], gun[:, 1], pt).sum())
 
         per_trial = pt.tile(aero_v[None, :], (len(tids), 1))
         k0 = n_f

@@ -12,9 +12,11 @@ Outputs: ``ll (n_trial,)``, ``d ll/d values (n_trial, n_a)``, ``d ll/d x0 (n_tri
 gradient outputs with the cotangent of ``ll``, so a gradient evaluation costs one
 integration (no second pass). Second derivatives are not implemented.
 
-The integration step of each trial is fixed when the Op is built (see
-:func:`build_trial_data`), so that the log-likelihood is a smooth function of the
-parameters; re-choosing the step per evaluation would make it piecewise.
+The trials are :class:`~bayesaero.problem.data.TrialData` (the samples the fit uses too)
+with their integration step fixed before the Op is built
+(:meth:`~bayesaero.problem.data.TrialData.with_calibrated_step`), so that the
+log-likelihood is a smooth function of the parameters; re-choosing the step per
+evaluation would make it piecewise.
 
 The same ``numba.njit`` kernel serves :meth:`perform` (Python mode) and pytensor's numba
 backend (registered with ``numba_funcify``), so PyMC's ``compile_logp`` and nutpie
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass
 from typing import Sequence
 
 import numba
@@ -39,70 +40,13 @@ from pytensor.graph.op import Op
 from pytensor.link.numba.dispatch import numba_funcify
 
 from ..aero import AeroDescription
-from ..dynamics import DYNAMIC_STATES, STATES
-from ..engine import RK4, FlightCase, codegen
+from ..engine import RK4, codegen
+from ..names import DYNAMIC_STATES, STATES
+from ..problem import TrialData
 
 N_X0 = len(DYNAMIC_STATES)
 #: Noise-scale columns of the ``sigma`` input: radar (m/s), then hx, hy, hz.
 SIGMA_COLUMNS: tuple[str, ...] = ("radar", "hx", "hy", "hz")
-
-
-@dataclass(frozen=True)
-class TrialData:
-    """One trial as the likelihood sees it.
-
-    Parameters
-    ----------
-    case : FlightCase
-        Constants, Earth field, calibration and time stamps.
-    radar : ndarray (n_radar,)
-        Measured V at ``case.radar_time``, m/s (nan = missing, skipped).
-    magnetometer : ndarray (n_mag, 3)
-        Measured field at ``case.magnetometer_time`` in the trial's frame (nan = missing).
-    step_s : float
-        Fixed RK4 step, s.
-    """
-
-    case: FlightCase
-    radar: np.ndarray
-    magnetometer: np.ndarray
-    step_s: float
-
-
-def trial_series(trial, case: FlightCase) -> tuple[np.ndarray, np.ndarray]:
-    """Radar and magnetometer samples of ``trial`` at the time stamps of ``case``.
-
-    The magnetometer stays in the file's frame (the engine predicts that frame).
-    """
-    # The same selection as FlightCase.from_trial: radar after t0 with a value,
-    # magnetometer rows after t0 with any channel.
-    t0 = trial.launch.free_flight_from_s
-    rt, rv = trial.radar.time_s, trial.radar.velocity_m_s
-    radar = np.asarray(rv[(rt >= t0) & np.isfinite(rv)], float)
-    mt, mv = trial.magnetometer.time_s, trial.magnetometer.values
-    mag = np.asarray(mv[(mt >= t0) & np.isfinite(mv).any(axis=1)], float)
-    assert radar.size == case.radar_time.size and mag.shape[0] == case.magnetometer_time.size
-    return radar, mag
-
-
-def build_trial_data(trial, vehicle, aero: AeroDescription, x0: np.ndarray, values: np.ndarray,
-                     noise: tuple[float, float], *, step_s: float | None = None) -> TrialData:
-    """Flight case, data and the fixed integration step of one trial.
-
-    Parameters
-    ----------
-    x0, values : ndarray
-        Initial state (9) and weights at which the step is calibrated (the start point).
-    noise : (float, float)
-        Radar (m/s) and magnetometer 1-sigma used by the step-halving guard.
-    step_s : float, optional
-        Use this step instead of calibrating one, s.
-    """
-    case = FlightCase.from_trial(trial, vehicle, x0=x0)
-    radar, mag = trial_series(trial, case)
-    if step_s is None:
-        step_s, _ = RK4().calibrated_step(case, aero, np.asarray(x0, float), np.asarray(values, float), noise)
-    return TrialData(case, radar, mag, float(step_s))
 
 
 def _c(a, dtype=float) -> np.ndarray:
@@ -195,6 +139,7 @@ class CampaignLogLik(Op):
     Parameters
     ----------
     trials : sequence of TrialData
+        With their fixed ``step_s``.
     aero : AeroDescription
         Which weights ``values`` holds (order ``aero.parameter_names``).
     nu : float
@@ -209,6 +154,10 @@ class CampaignLogLik(Op):
     __props__ = ("key",)
 
     def __init__(self, trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0):
+        unfixed = [t.trial_id for t in trials if t.step_s is None]
+        if unfixed:
+            raise ValueError(f"CampaignLogLik needs a fixed integration step for every trial (TrialData.with_calibrated_step); "
+                             f"none for {', '.join(unfixed)}")
         self.trials = tuple(trials)
         self.aero = aero
         self.nu = float(nu)

@@ -336,10 +336,11 @@ def aero_prior(campaign, *, priors: str | Path | Mapping[str, Any] | None = "aut
 
 # --------------------------------------------------------------------------- envelope
 @dataclass(frozen=True)
-class Envelope:
-    """Lower and upper bound of one coefficient on a grid over the flight envelope.
+class EnvelopeGrid:
+    """A vehicle's :class:`~bayesaero.vehicle.Envelope` on a grid over the flight envelope.
 
-    ``design @ aero_values`` gives the coefficient on the grid points ``mach``, ``alpha_t``.
+    ``design @ aero_values`` gives the coefficient on the grid points ``mach``, ``alpha_t``;
+    ``lower``/``upper`` are the envelope's bounds there.
     """
 
     coefficient: str
@@ -355,25 +356,14 @@ class Envelope:
         return 0.02 * float(np.min(self.upper - self.lower))
 
 
-def envelopes(vehicle: Vehicle, env: FlightEnvelope) -> list[Envelope]:
-    """The ``[envelope.<coefficient>]`` tables of a vehicle on the envelope grid.
-
-    ``lower``/``upper`` are numbers, or lists over ``mach`` (interpolated linearly).
-    """
-    out = []
+def envelopes(vehicle: Vehicle, env: FlightEnvelope) -> list[EnvelopeGrid]:
+    """The vehicle's envelopes (``vehicle.envelopes``) on a 13 x 7 grid over ``env``."""
     m, a = env.grid(13, 7)
-    for c, table in dict(vehicle.extra.get("envelope", {})).items():
-        if c not in vehicle.aero.tables:
-            continue
-        bounds = []
-        for key in ("lower", "upper"):
-            v = np.asarray(table[key], float)
-            bounds.append(np.interp(m, np.asarray(table["mach"], float), v) if v.ndim else np.full(m.shape, float(v)))
-        out.append(Envelope(c, m, a, coefficient_design(vehicle.aero, c, m, a), bounds[0], bounds[1]))
-    return out
+    return [EnvelopeGrid(c, m, a, coefficient_design(vehicle.aero, c, m, a), *e.bounds(m))
+            for c, e in vehicle.envelopes.items()]
 
 
-def envelope_pressure(env: Envelope, draws: np.ndarray) -> dict[str, float]:
+def envelope_pressure(env: EnvelopeGrid, draws: np.ndarray) -> dict[str, float]:
     """How hard posterior draws (n, n_parameters) press against an envelope.
 
     Returns the fraction of draws with any grid point within one softness of a bound

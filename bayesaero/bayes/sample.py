@@ -32,6 +32,7 @@ import numpy as np
 import xarray as xr
 
 from ..dynamics import INITIAL_STATE_NAMES
+from ..problem.estimates import ESTIMATES_FILE, write_estimates
 from ..tomlfile import write_atomic
 from .model import build_model, model_info, pooling_logp, pooling_scale_draws
 
@@ -187,7 +188,7 @@ def log_prior_terms(model, post: xr.Dataset) -> xr.Dataset:
     ``sigma_magnetometer`` per trial when the noise is estimated. Evaluated from the
     physical draws with the model's own formulas.
     """
-    from .model import LAUNCH_DIRECTION_SD, flight_path_angles
+    from ..problem import launch_direction_logp
 
     info = model_info(model)
     a = post["aero"].values
@@ -204,10 +205,8 @@ def log_prior_terms(model, post: xr.Dataset) -> xr.Dataset:
     mu = np.array([p.mean for p in info.x0_priors])
     sd = np.array([p.sd for p in info.x0_priors])
     out["x0"] = (dims + ("trial",), _normal_logpdf(x0, mu, sd).sum(-1))
-    gam, chi = flight_path_angles([x0[..., j] for j in range(9)])
     gun = np.asarray(info.launch_direction)
-    out["launch_direction"] = (dims + ("trial",), _normal_logpdf(gam, gun[:, 0], LAUNCH_DIRECTION_SD)
-                               + _normal_logpdf(chi, gun[:, 1], LAUNCH_DIRECTION_SD))
+    out["launch_direction"] = (dims + ("trial",), launch_direction_logp([x0[..., j] for j in range(9)], gun[:, 0], gun[:, 1]))
     for n, B in info.hierarchy_basis.items():
         c = post[f"dev_{n}"].values @ B
         out[f"hierarchy_{n}"] = (dims, pooling_logp(c, info.tau_scale[n], B.shape[1]))
@@ -626,7 +625,7 @@ def sample(campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tu
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_datatree(out / "posterior.nc", tree)
-        write_json(out / "estimates.json", est)
+        write_estimates(out / ESTIMATES_FILE, est)
         write_json(out / "diagnostics.json", diag)
         write_json(out / "posterior_identifiability.json", ident | {"provenance": prov})
     tree.attrs["_estimates"] = json.dumps(est, default=float)

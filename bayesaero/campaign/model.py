@@ -18,7 +18,7 @@ import numpy as np
 
 from ..aero import AeroDescription
 from ..atmosphere import Atmosphere
-from ..dynamics import INITIAL_STATE_NAMES
+from ..names import INITIAL_STATE_NAMES
 from ..vehicle import MassProperties, Vehicle
 
 #: Magnetometer channels, in column order.
@@ -273,7 +273,7 @@ class Trial(_ArrayEquality):
         As in the file (see :attr:`magnetometer_body` for calibrated values).
     truth : dict or None
         For simulated trials, the state at ``free_flight_from_s``
-        (:data:`~bayesaero.dynamics.INITIAL_STATE_NAMES`, SI units, rad).
+        (:data:`~bayesaero.names.INITIAL_STATE_NAMES`, SI units, rad).
     path : Path or None
         Trial folder it was read from (not compared).
     """

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..aero import AeroDescription
 from ..atmosphere import Atmosphere, parse_atmosphere
-from ..dynamics import INITIAL_STATE_NAMES
+from ..names import INITIAL_STATE_NAMES
 from ..errors import InputError, Problem, ProblemCollector
 from ..tomlfile import TomlDocument, get_number
 from ..vehicle import MassProperties, Vehicle, available_vehicles, load_vehicle, parse_mass_properties, resolve_vehicle_path

@@ -2,7 +2,13 @@
 
 :class:`FlightCase` is the bridge between a campaign trial (files, calibration, launch)
 and the compiled kernels: constants, Earth field, calibration, the time stamps at which
-outputs are wanted, and the first state. It knows nothing of fits or priors.
+outputs are wanted, and the first state. It knows nothing of fits or priors, nor of the
+coefficient description: the solver takes ``mach_ref`` and the spline starts from the
+:class:`~bayesaero.aero.AeroDescription` it is given, so a table with its own ``mach_ref``
+is evaluated on it.
+
+:func:`free_flight_samples` is the one selection of the samples an analysis uses (the
+cases' time stamps, the fit's and the sampler's data alike).
 """
 
 from __future__ import annotations
@@ -13,9 +19,26 @@ from typing import Any
 
 import numpy as np
 
-from ..aero import NO_SPLINE
 from ..dynamics import INITIAL_STATE_NAMES, FlightConstants
 from ..vehicle import MassProperties, Vehicle
+
+
+def free_flight_samples(trial: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the samples of a trial that the analyses use.
+
+    Radar samples at or after the start of free flight (``launch.free_flight_from_s``)
+    that have a value; magnetometer rows at or after it with any channel present (a
+    missing channel of such a row is masked by the likelihood, not dropped).
+
+    Returns
+    -------
+    radar, magnetometer : ndarray of bool
+        Over ``trial.radar.time_s`` and ``trial.magnetometer.time_s``.
+    """
+    t0 = trial.launch.free_flight_from_s
+    rt, rv = trial.radar.time_s, trial.radar.velocity_m_s
+    mt, mv = trial.magnetometer.time_s, trial.magnetometer.values
+    return (rt >= t0) & np.isfinite(rv), (mt >= t0) & np.isfinite(mv).any(axis=1)
 
 
 @dataclass(frozen=True)
@@ -52,8 +75,6 @@ class FlightCase:
     calibration_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     frame: str = "body"
     x0: np.ndarray | None = None
-    mach_ref: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    alpha_bar: np.ndarray = field(default_factory=lambda: np.full(6, NO_SPLINE))
 
     @classmethod
     def from_parts(
@@ -66,7 +87,7 @@ class FlightCase:
             mass=model.mass_kg, Ix=model.Ix, Iy=model.Iy, Iz=model.Iz, d=model.diameter_m,
             rho=density_kg_m3, a=speed_of_sound_m_s,
             delta=math.radians(model.cant_deg if cant_deg is None else cant_deg),
-            dx_over_d=(model.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / model.diameter_m,
+            dx_over_d=vehicle.cg_offset(model),
         )
         return cls(
             id=id, constants=k, earth_field=np.array(earth_field, float), t0=float(t0),
@@ -74,21 +95,14 @@ class FlightCase:
             calibration_matrix=np.eye(3) if calibration_matrix is None else np.array(calibration_matrix, float),
             calibration_offset=np.zeros(3) if calibration_offset is None else np.array(calibration_offset, float),
             frame=frame, x0=None if x0 is None else np.array(x0, float),
-            mach_ref=vehicle.aero.mach_ref, alpha_bar=vehicle.aero.alpha_bar,
         )
 
     @classmethod
     def from_trial(cls, trial: Any, vehicle: Vehicle, x0: Any = None) -> "FlightCase":
-        """The case of a campaign trial, at its measured time stamps after free flight.
-
-        Radar samples that are missing (nan) are skipped; magnetometer rows are kept when
-        any channel is present (missing channels are masked by the likelihood).
-        """
+        """The case of a campaign trial, at the time stamps of :func:`free_flight_samples`."""
         t0 = trial.launch.free_flight_from_s
-        rt, rv = trial.radar.time_s, trial.radar.velocity_m_s
-        radar_time = rt[(rt >= t0) & np.isfinite(rv)]
-        mt, mv = trial.magnetometer.time_s, trial.magnetometer.values
-        mag_time = mt[(mt >= t0) & np.isfinite(mv).any(axis=1)]
+        radar, mag = free_flight_samples(trial)
+        radar_time, mag_time = trial.radar.time_s[radar], trial.magnetometer.time_s[mag]
         cal = trial.magnetometer_calibration
         raw = cal.frame == "raw"
         if x0 is None and trial.truth:

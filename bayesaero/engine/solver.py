@@ -225,7 +225,7 @@ def _run(case, aero, x0, values, h, limits, *, sens, state_time=None, mode=0, y_
     yr = np.zeros(nr) if y_radar is None else y_radar
     ym = np.zeros((nm, 3)) if y_mag is None else y_mag
     wm = np.ones(3) if w_mag is None else np.asarray(w_mag, float)
-    ll = K.integrate(p.x0, p.W, p.k, case.mach_ref, case.alpha_bar, p.active, case.earth_field, case.calibration_matrix,
+    ll = K.integrate(p.x0, p.W, p.k, aero.mach_ref, aero.alpha_bar, p.active, case.earth_field, case.calibration_matrix,
                      case.calibration_offset, case.t0, h, case.radar_time, case.magnetometer_time, ts, sens, limits,
                      mode, yr, ym, float(w_radar), wm, float(nu), v, dv, m, dm, xs, grad,
                      np.zeros(4) if dsig is None else dsig, status)

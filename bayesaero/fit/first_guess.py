@@ -43,12 +43,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from ..dynamics import GRAVITY, INITIAL_STATE_NAMES, euler_to_dcm_BE
+from ..vehicle import Envelope
 
 #: Fewest oscillation cycles of the yaw motion over the flight for the yaw fit to be used.
 MIN_YAW_CYCLES = 1.5
@@ -495,7 +496,7 @@ def shape_function(vehicle, coefficient: str, mach_mean: float, shape: str):
 
 
 def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal",
-                envelope: dict[str, tuple[float, float]] | None = None) -> FirstGuess:
+                envelope: Mapping[str, Envelope] | None = None) -> FirstGuess:
     """Automatic start of the single fit of one trial (see the module docstring).
 
     Parameters
@@ -507,8 +508,9 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
     shape : {"nominal", "constant"}
         How the roll coefficients vary along the flight about their value at the mean Mach
         number (see :class:`~bayesaero.fit.single.SingleFit`).
-    envelope : dict, optional
-        Coefficient -> (lower, upper): a yaw-derived value outside is not trusted.
+    envelope : mapping coefficient -> Envelope, optional
+        The vehicle's envelopes (``vehicle.envelopes``): a yaw-derived Cmq outside its
+        bounds at the trial's mean Mach number is not trusted.
 
     Returns
     -------
@@ -524,7 +526,7 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
     S, d = model.reference_area_m2, model.diameter_m
     theta0, psi0 = math.radians(launch.elevation_deg), math.radians(launch.azimuth_deg)
     delta = math.radians(launch.cant_deg)
-    dx_over_d = (model.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / d
+    dx_over_d = vehicle.cg_offset(model)
     notes: list[str] = []
     sources: dict[str, str] = {}
 
@@ -579,7 +581,8 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
             coefficients["Cma"] = cma_cg - float(cma_at_cg(0.0, coefficients.get("CD", 0.0),
                                                            coefficients.get("CLa", 0.0), dx_over_d))
             sources["Cma"] = "axial magnetometer modes + linear theory"
-            lo, hi = (envelope or {}).get("Cmq", (-math.inf, math.inf))
+            env = (envelope or {}).get("Cmq")
+            lo, hi = (float(b) for b in env.bounds(drag.mach_mean)) if env is not None else (-math.inf, math.inf)
             if "Cmq" in coefficients and lo <= cmq <= hi:
                 coefficients["Cmq"] = cmq
                 sources["Cmq"] = "axial magnetometer modes + linear theory"

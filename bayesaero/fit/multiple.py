@@ -42,9 +42,10 @@ from ..campaign import Campaign
 from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4
 from ..errors import InputError, IntegrationError, Problem
+from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection
 from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters
 from .derived import cna_curve, residuals_of, stability_along, trial_costs
-from .residuals import EnvelopePenalty, LaunchDirection, OutputError, envelope_limits, fit_selected, flight_ranges, state_grid
+from .residuals import EnvelopePenalty, OutputError, fit_selected, flight_ranges, state_grid
 from .single import X0_HALF_WIDTH, SingleFit, resolve_bounds, x_scales
 from .uncertainty import DETERMINED, NOT_CONVERGED, aero_magnitudes, with_held, x0_magnitudes
 
@@ -129,7 +130,8 @@ class MultipleFit:
     rcond, max_relative_sd : float
         "Not determined" thresholds.
     launch_direction_sd_deg : float or None
-        sd of the stated line of fire (:class:`~bayesaero.fit.residuals.LaunchDirection`).
+        sd of the stated line of fire (:class:`~bayesaero.problem.launch.LaunchDirection`), deg;
+        default :data:`~bayesaero.problem.launch.LAUNCH_DIRECTION_SD_DEG`.
 
     Attributes
     ----------
@@ -166,7 +168,7 @@ class MultipleFit:
                  x0: Mapping[str, Mapping[str, float]] | None = None, start: Mapping[str, float] | None = None,
                  bounds: Mapping[str, tuple[float, float]] | None = None, envelope: bool = True, max_nfev: int = 100,
                  x_scale: str | np.ndarray = "magnitude", sparse: bool = False, rcond: float = 1e-9,
-                 max_relative_sd: float = 1.0, launch_direction_sd_deg: float | None = 1.0):
+                 max_relative_sd: float = 1.0, launch_direction_sd_deg: float | None = LAUNCH_DIRECTION_SD_DEG):
         self.parameters = parameters
         self.solver = solver
         self.single = single
@@ -206,7 +208,7 @@ class MultipleFit:
         """Fit the campaign; returns self."""
         free = self._check(campaign)
         vehicle = campaign.vehicle
-        envelope = envelope_limits(vehicle) if self.envelope else {}
+        envelope = dict(vehicle.envelopes) if self.envelope else {}
         single = self.single if self.single is not None else SingleFit(solver=self.solver,
                                                                         launch_direction_sd_deg=self.launch_direction_sd_deg)
         if not hasattr(single, "results_"):
@@ -228,15 +230,15 @@ class MultipleFit:
             for n, v in table.items():
                 x0[tid][INITIAL_STATE_NAMES.index(n)] = float(v)
         mrange, at_max = flight_ranges({t: r.solution for t, r in single.results_.items()})
-        penalties = [EnvelopePenalty.on_grid(c, lo, hi, (max(mrange[0] - 0.05, 0.0), mrange[1] + 0.05), 1.1 * at_max)
-                     for c, (lo, hi) in envelope.items() if any(split_parameter_name(n)[0] == c for n in free)]
+        penalties = [EnvelopePenalty.on_grid(e, (max(mrange[0] - 0.05, 0.0), mrange[1] + 0.05), 1.1 * at_max)
+                     for c, e in envelope.items() if any(split_parameter_name(n)[0] == c for n in free)]
         launch = ({tid: LaunchDirection.of_trial(campaign.trials[tid], self.launch_direction_sd_deg) for tid in campaign.trials}
                   if self.launch_direction_sd_deg else {})
         start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
         for p in penalties:
             c = p.values(start_aero, values)
-            if c.max() > p.upper or c.min() < p.lower:
-                notes.append(f"the start of {p.coefficient} leaves its envelope [{p.lower:g}, {p.upper:g}] "
+            if max(p.excess(c)) > 0:
+                notes.append(f"the start of {p.coefficient} leaves its envelope {p.envelope.describe()} "
                              f"({c.min():.3g} ... {c.max():.3g}); the penalty pulls it in")
         magnitude = dict(zip(free, aero_magnitudes(aero, free, mrange, at_max)))
         for tid in campaign.trials:

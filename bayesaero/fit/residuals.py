@@ -16,7 +16,7 @@ Layout of the parameter vector ``theta`` of :class:`OutputError`::
 
     [ free aerodynamic weights (shared by all trials) | free x0 of trial 1 | trial 2 | ... ]
 
-so the Jacobian is block-sparse: every trial's rows touch the shared columns and its
+(:class:`~bayesaero.problem.layout.ParameterLayout`), so the Jacobian is block-sparse: every trial's rows touch the shared columns and its
 own x0 block only. :meth:`OutputError.jacobian` returns it dense (default) or as a
 ``scipy.sparse`` CSR matrix. Dense is the default because at these sizes it is much
 faster: on the 10 kHz Basic Finner campaign (5 trials, 45 770 residuals, 59 parameters)
@@ -24,13 +24,12 @@ the exact trust-region solver on the dense matrix (one SVD per iteration, about 
 converges in 8 iterations (3 s on one core), while the LSMR solver that a sparse matrix
 implies had not converged after 99 iterations (13 s); see ``benchmarks/bench_fit.py``.
 
-A three-axis magnetometer cannot see a rotation about the Earth field, and the radar
-sees only the speed, so one combination of ``phi0, theta0, psi0`` (the line of flight
-turned about ``H_E``) is fixed by gravity alone and barely at all. The trial file states
-the line of fire (``[launch] elevation_deg, azimuth_deg``: the velocity's direction at
-launch), so :class:`LaunchDirection` adds it as two pseudo-measurements per trial with a
-stated sd (default 1 deg): they make the problem well posed without affecting anything
-the sensors determine.
+The data of a trial (samples after free flight, masks, noise) are a
+:class:`~bayesaero.problem.data.TrialData`. The stated line of fire is added as two
+pseudo-measurements per trial (:class:`~bayesaero.problem.launch.LaunchDirection`, sd
+:data:`~bayesaero.problem.launch.LAUNCH_DIRECTION_SD_DEG`, the same term as the
+posterior's): it fixes the one attitude combination that the magnetometer and the radar
+cannot see, without affecting anything the sensors determine.
 
 A proposal that the engine cannot integrate (the flight tumbles, V -> 0, beta or theta
 near 90 deg: :class:`~bayesaero.errors.IntegrationError`) gets a large finite residual,
@@ -48,215 +47,15 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..aero import TERMS, AeroDescription, basis, parameter_name
-from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4, FlightCase, TrialSolution, solve
 from ..errors import InputError, IntegrationError, Problem
-
-#: Fewest samples after free flight that a trial must have in each instrument.
-MIN_RADAR_SAMPLES = 5
-MIN_MAGNETOMETER_SAMPLES = 20
+from ..names import INITIAL_STATE_NAMES
+from ..problem import LaunchDirection, ParameterLayout, TrialData
+from ..vehicle import Envelope
 
 #: Factor between the rms residual of a failed proposal and the best rms seen so far:
 #: the cost of a failed proposal is ``FAILED_COST_FACTOR**2`` times the best cost.
 FAILED_COST_FACTOR = 10.0
-
-
-# --------------------------------------------------------------------------- data
-
-
-@dataclass(frozen=True, eq=False)
-class TrialData:
-    """The measurements of one trial on the engine's time stamps, and their noise.
-
-    Attributes
-    ----------
-    trial_id : str
-    case : FlightCase
-        Engine case at the radar samples after free flight that have a value and the
-        magnetometer rows after free flight with any channel present.
-    radar : ndarray (n_r,)
-        Measured speed at ``case.radar_time``, m/s.
-    magnetometer : ndarray (n_m, 3)
-        Measured magnetometer at ``case.magnetometer_time`` in the trial's frame (body
-        field unit, or sensor volts for frame "raw"); ``nan`` where a channel is missing.
-    sigma_radar : float
-        1-sigma radar noise, m/s.
-    sigma_magnetometer : float
-        1-sigma magnetometer noise per channel, unit of the magnetometer file.
-    radar_noise_estimated, magnetometer_noise_estimated : bool
-        True when the trial file gives no noise and the value is an estimate.
-    source : str
-        Where the trial came from (folder or id), for messages.
-    """
-
-    trial_id: str
-    case: FlightCase
-    radar: np.ndarray
-    magnetometer: np.ndarray
-    sigma_radar: float
-    sigma_magnetometer: float
-    radar_noise_estimated: bool = False
-    magnetometer_noise_estimated: bool = False
-    source: str = ""
-
-    @property
-    def magnetometer_mask(self) -> np.ndarray:
-        """Present channel samples, shape (n_m, 3)."""
-        return np.isfinite(self.magnetometer)
-
-    @property
-    def n_radar(self) -> int:
-        return int(self.radar.size)
-
-    @property
-    def n_magnetometer(self) -> int:
-        """Number of magnetometer time instants (rows with any channel present)."""
-        return int(self.magnetometer.shape[0])
-
-    @property
-    def n_rows(self) -> int:
-        """Number of residuals of this trial."""
-        return self.n_radar + int(self.magnetometer_mask.sum())
-
-    def with_noise(self, sigma_radar: float, sigma_magnetometer: float) -> "TrialData":
-        return replace(self, sigma_radar=float(sigma_radar), sigma_magnetometer=float(sigma_magnetometer))
-
-    def with_case(self, case: FlightCase) -> "TrialData":
-        return replace(self, case=case)
-
-
-def difference_noise(y: np.ndarray, order: int) -> float:
-    """Robust 1-sigma of white noise on a smooth signal from its ``order``-th differences.
-
-    The ``k``-th difference of white noise has variance ``C(2k, k) sigma^2`` while a
-    smooth signal sampled densely is attenuated by ``(omega dt)^k``; the median absolute
-    deviation makes it insensitive to a few spikes. Differences that straddle a missing
-    sample are dropped. This is the "high-pass" noise estimate used before any fit; a fit
-    then refines it from its residuals.
-
-    Parameters
-    ----------
-    y : ndarray (n,) or (n, c)
-        Samples on a uniform time grid (``nan`` = missing); columns are pooled.
-    order : int
-        Difference order ``k``.
-
-    Returns
-    -------
-    float
-        Estimated sigma, in the unit of ``y`` (nan when fewer than 10 differences).
-    """
-    y = np.asarray(y, float)
-    y = y.reshape(y.shape[0], -1)
-    d = np.diff(y, n=order, axis=0).ravel()
-    d = d[np.isfinite(d)]
-    if d.size < 10:
-        return float("nan")
-    mad = float(np.median(np.abs(d - np.median(d))))
-    return 1.4826 * mad / math.sqrt(math.comb(2 * order, order))
-
-
-def _trial_file(trial, name: str) -> str:
-    return str(trial.path / name) if getattr(trial, "path", None) else f"trial {trial.id}"
-
-
-def trial_data(trial, vehicle) -> TrialData:
-    """Measurements of a campaign trial after free flight, with known or estimated noise.
-
-    Parameters
-    ----------
-    trial : Trial
-    vehicle : Vehicle
-
-    Raises
-    ------
-    InputError
-        When the trial has too few radar or magnetometer samples after free flight.
-    """
-    t0 = trial.launch.free_flight_from_s
-    case = FlightCase.from_trial(trial, vehicle)
-    problems = []
-    if case.magnetometer_time.size < MIN_MAGNETOMETER_SAMPLES:
-        problems.append(Problem(
-            _trial_file(trial, "magnetometer.csv"),
-            f"{case.magnetometer_time.size} magnetometer samples after free flight (t >= {t0:g} s); the fit needs "
-            f"at least {MIN_MAGNETOMETER_SAMPLES} to see the attitude (is free_flight_from_s right?)", key="magnetometer"))
-    if case.radar_time.size < MIN_RADAR_SAMPLES:
-        problems.append(Problem(
-            _trial_file(trial, "radar.csv"),
-            f"{case.radar_time.size} radar samples after free flight (t >= {t0:g} s); the fit needs at least "
-            f"{MIN_RADAR_SAMPLES} to see the speed and the drag", key="radar"))
-    if problems:
-        raise InputError(problems)
-    rt, rv = trial.radar.time_s, trial.radar.velocity_m_s
-    radar = np.asarray(rv[(rt >= t0) & np.isfinite(rv)], float)
-    mt, mv = trial.magnetometer.time_s, trial.magnetometer.values
-    mag = np.asarray(mv[(mt >= t0) & np.isfinite(mv).any(axis=1)], float)
-    noise = trial.noise
-    # Differences are taken on the full uniform series (gaps stay nan) so that a
-    # difference never spans a dropout.
-    sr = noise.radar_m_s if noise.radar_m_s is not None else difference_noise(rv[rt >= t0], 3)
-    sm = noise.magnetometer if noise.magnetometer is not None else difference_noise(mv[mt >= t0], 4)
-    for name, value in (("radar_m_s", sr), ("magnetometer", sm)):
-        if not (np.isfinite(value) and value > 0):
-            raise InputError(Problem(_trial_file(trial, "trial.toml"),
-                                     "noise not given and not estimable from the data (constant or too short series): "
-                                     "give it in [noise]", key=f"noise.{name}"))
-    return TrialData(trial.id, case, radar, mag, float(sr), float(sm), noise.radar_m_s is None,
-                     noise.magnetometer is None, str(trial.path or trial.id))
-
-
-# --------------------------------------------------------------------------- launch direction
-
-
-def velocity_direction(x0: np.ndarray) -> np.ndarray:
-    """Elevation and azimuth of the velocity (rad) of an initial state (order :data:`INITIAL_STATE_NAMES`)."""
-    from ..dynamics import body_velocity, euler_to_dcm_EB
-
-    V, alpha, beta, _, _, _, phi, theta, psi = np.asarray(x0, float)
-    T = np.array(euler_to_dcm_EB(phi, theta, psi), float)
-    v = T @ np.array(body_velocity(1.0, alpha, beta), float)
-    return np.array([math.asin(max(-1.0, min(1.0, -v[2]))), math.atan2(v[1], v[0])])
-
-
-@dataclass(frozen=True)
-class LaunchDirection:
-    """The stated line of fire of a trial as two pseudo-measurements.
-
-    Residuals ``(gamma(x0) - elevation) / sd`` and ``wrap(chi(x0) - azimuth) / sd`` with
-    ``gamma, chi`` the elevation and azimuth of the initial velocity.
-
-    Attributes
-    ----------
-    elevation, azimuth : float
-        rad.
-    sd : float
-        rad.
-    """
-
-    elevation: float
-    azimuth: float
-    sd: float
-
-    @classmethod
-    def of_trial(cls, trial, sd_deg: float) -> "LaunchDirection":
-        return cls(math.radians(trial.launch.elevation_deg), math.radians(trial.launch.azimuth_deg), math.radians(sd_deg))
-
-    def residual(self, x0: np.ndarray) -> np.ndarray:
-        g, c = velocity_direction(x0)
-        return np.array([g - self.elevation, math.remainder(c - self.azimuth, 2 * math.pi)]) / self.sd
-
-    def residual_and_jacobian(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals (2,) and d/dx0 (2, 9), the latter by central differences (a closed form of 5 angles)."""
-        r = self.residual(x0)
-        J = np.zeros((2, len(INITIAL_STATE_NAMES)))
-        for i in (1, 2, 6, 7, 8):
-            h = 1e-6
-            xp, xm = np.array(x0, float), np.array(x0, float)
-            xp[i] += h
-            xm[i] -= h
-            J[:, i] = (self.residual(xp) - self.residual(xm)) / (2 * h)
-        return r, J
 
 
 # --------------------------------------------------------------------------- penalty
@@ -266,7 +65,7 @@ class LaunchDirection:
 class EnvelopePenalty:
     """A coefficient kept between a lower and an upper bound on a (Mach, alpha_t) grid.
 
-    The residual of grid point ``g`` is ``max(0, C_g - upper, lower - C_g) / tolerance``:
+    The residual of grid point ``g`` is ``max(0, C_g - upper_g, lower_g - C_g) / tolerance``:
     zero inside the envelope, so it changes nothing where the constraint is not active,
     and a steep (but smooth in its square) wall outside. ``tolerance`` is a small fraction
     of the envelope width, so that a violation of one tolerance costs as much as one
@@ -274,29 +73,38 @@ class EnvelopePenalty:
 
     Attributes
     ----------
-    coefficient : str
-        ``"Cmq"``.
-    lower, upper : float
+    envelope : Envelope
+        The vehicle's ``[envelope.<C>]`` table (:attr:`bayesaero.vehicle.Vehicle.envelopes`).
     mach, alpha_t : ndarray
         Grid points (flattened), alpha_t in rad.
+    lower, upper : ndarray
+        The bounds at the grid points.
     tolerance : float
     """
 
-    coefficient: str
-    lower: float
-    upper: float
+    envelope: Envelope
     mach: np.ndarray
     alpha_t: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
     tolerance: float
 
+    @property
+    def coefficient(self) -> str:
+        return self.envelope.coefficient
+
     @classmethod
-    def on_grid(cls, coefficient: str, lower: float, upper: float, mach_range: tuple[float, float],
-                alpha_t_max: float, n_mach: int = 15, n_alpha: int = 8, tolerance_fraction: float = 1e-3) -> "EnvelopePenalty":
-        """Penalty on a regular grid covering Mach ``mach_range`` and alpha_t ``[0, alpha_t_max]`` (rad)."""
+    def on_grid(cls, envelope: Envelope, mach_range: tuple[float, float], alpha_t_max: float, n_mach: int = 15,
+                n_alpha: int = 8, tolerance_fraction: float = 1e-3) -> "EnvelopePenalty":
+        """Penalty on a regular grid covering Mach ``mach_range`` and alpha_t ``[0, alpha_t_max]`` (rad).
+
+        ``tolerance`` is ``tolerance_fraction`` of the narrowest width of the envelope on the grid.
+        """
         m, a = np.meshgrid(np.linspace(mach_range[0], mach_range[1], n_mach),
                            np.linspace(0.0, max(alpha_t_max, 1e-6), n_alpha), indexing="ij")
-        return cls(coefficient, float(lower), float(upper), m.ravel(), a.ravel(),
-                   tolerance_fraction * max(float(upper) - float(lower), 1e-12))
+        lower, upper = envelope.bounds(m.ravel())
+        return cls(envelope, m.ravel(), a.ravel(), lower, upper,
+                   tolerance_fraction * max(float(np.min(upper - lower)), 1e-12))
 
     def values(self, aero: AeroDescription, values: np.ndarray) -> np.ndarray:
         """The coefficient on the grid for parameter vector ``values`` (order ``aero.parameter_names``)."""
@@ -304,6 +112,10 @@ class EnvelopePenalty:
         B = basis(self.mach, self.alpha_t, table.mach_ref, table.alpha_bar)
         w = _table_weights(aero, values, self.coefficient)
         return B @ w
+
+    def excess(self, c: np.ndarray) -> tuple[float, float]:
+        """Largest excess of grid values ``c`` above the upper and below the lower bound (<= 0 inside)."""
+        return float(np.max(c - self.upper)), float(np.max(self.lower - c))
 
     def residual_and_jacobian(self, aero: AeroDescription, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals (n_grid,) and their derivatives w.r.t. all of ``aero.parameter_names``."""
@@ -320,14 +132,17 @@ class EnvelopePenalty:
         return r, J
 
     def report(self, aero: AeroDescription, values: np.ndarray) -> dict:
-        """Whether the constraint is active at ``values``: extreme values on the grid and the largest violation."""
+        """Whether the constraint is active at ``values``: extreme values on the grid and the largest violation.
+
+        ``lower``/``upper`` as in the vehicle file (numbers, or lists over ``mach``).
+        """
         c = self.values(aero, values)
         viol = float(np.max(np.maximum(0.0, np.maximum(c - self.upper, self.lower - c)), initial=0.0))
         return {
-            "coefficient": self.coefficient, "lower": self.lower, "upper": self.upper,
+            "coefficient": self.coefficient, **self.envelope.as_dict(),
             "min_on_grid": float(c.min()), "max_on_grid": float(c.max()), "max_violation": viol,
             # Active: the optimum presses on the wall (within a few tolerances).
-            "active": bool(c.max() > self.upper - 3 * self.tolerance or c.min() < self.lower + 3 * self.tolerance),
+            "active": bool(np.any(c > self.upper - 3 * self.tolerance) or np.any(c < self.lower + 3 * self.tolerance)),
             "grid": {"mach": [float(self.mach.min()), float(self.mach.max())],
                      "alpha_t_deg": [0.0, float(np.degrees(self.alpha_t.max()))], "points": int(self.mach.size)},
         }
@@ -403,25 +218,11 @@ class OutputError:
                  penalties: Sequence[EnvelopePenalty] = (), sparse: bool = False):
         self.data = list(data)
         self.aero = aero
-        names = aero.parameter_names
-        self.aero_free = list(aero_free)
-        self.base_values = aero.vector.copy()
-        # values = base + A (theta_aero - theta_base): A maps parameters to weights.
-        self._A = np.zeros((len(names), len(self.aero_free)))
-        if isinstance(aero_free, Mapping):
-            for j, combo in enumerate(aero_free.values()):
-                for w, factor in combo.items():
-                    self._A[names.index(w), j] = float(factor)
-            self._theta_base = np.zeros(len(self.aero_free))
-        else:
-            for j, n in enumerate(self.aero_free):
-                self._A[names.index(n), j] = 1.0
-            self._theta_base = self.base_values @ self._A
-        self.base_x0 = {d.trial_id: np.asarray(x0[d.trial_id], float).copy() for d in self.data}
-        if not isinstance(x0_free, Mapping):
-            x0_free = {d.trial_id: tuple(x0_free) for d in self.data}
-        self.x0_free = {d.trial_id: [n for n in INITIAL_STATE_NAMES if n in x0_free[d.trial_id]] for d in self.data}
-        self._x0_idx = {t: np.array([INITIAL_STATE_NAMES.index(n) for n in v], dtype=int) for t, v in self.x0_free.items()}
+        self.layout = ParameterLayout(aero, aero_free, [d.trial_id for d in self.data], x0, x0_free)
+        self.aero_free = self.layout.aero_free
+        self.base_values = self.layout.base_values
+        self.base_x0 = self.layout.base_x0
+        self.x0_free = self.layout.x0_free
         self.penalties = list(penalties)
         self.launch = {t: v for t, v in (launch or {}).items() if t in self.base_x0}
         self.sparse = sparse
@@ -429,13 +230,7 @@ class OutputError:
         for d in self.data:
             h = solver.step_for(d.case, self.base_x0[d.trial_id], aero, self.base_values)
             self.solvers[d.trial_id] = replace(solver, step_s=h)
-        # Column offsets of the x0 blocks.
-        self._offsets = {}
-        col = len(self.aero_free)
-        for d in self.data:
-            self._offsets[d.trial_id] = col
-            col += len(self.x0_free[d.trial_id])
-        self.n_parameters = col
+        self.n_parameters = self.layout.n_parameters
         self.n_data_rows = sum(d.n_rows for d in self.data)
         self.n_launch_rows = 2 * len(self.launch)
         self.n_penalty_rows = sum(p.mach.size for p in self.penalties)
@@ -454,30 +249,15 @@ class OutputError:
     @property
     def parameter_names(self) -> list[str]:
         """Names of ``theta``: aerodynamic weights, then ``<trial>.<x0 name>``."""
-        out = list(self.aero_free)
-        for d in self.data:
-            out += [f"{d.trial_id}.{n}" for n in self.x0_free[d.trial_id]]
-        return out
+        return self.layout.names
 
     def pack(self, x0: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         """The start ``theta`` (aerodynamic parameters at the start, initial states ``x0`` or the start)."""
-        x0 = self.base_x0 if x0 is None else x0
-        parts = [self._theta_base.copy()]
-        for d in self.data:
-            parts.append(np.asarray(x0[d.trial_id], float)[self._x0_idx[d.trial_id]])
-        return np.concatenate(parts) if parts else np.zeros(0)
+        return self.layout.pack(x0)
 
     def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Full aerodynamic vector and initial states of every trial from ``theta``."""
-        theta = np.asarray(theta, float)
-        values = self.base_values + self._A @ (theta[: len(self.aero_free)] - self._theta_base)
-        x0 = {}
-        for d in self.data:
-            x = self.base_x0[d.trial_id].copy()
-            o = self._offsets[d.trial_id]
-            x[self._x0_idx[d.trial_id]] = theta[o: o + len(self._x0_idx[d.trial_id])]
-            x0[d.trial_id] = x
-        return values, x0
+        return self.layout.unpack(theta)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, theta: np.ndarray, *, sensitivities: bool = True, raise_on_failure: bool = False,
@@ -519,19 +299,19 @@ class OutputError:
                 # [aerodynamic parameters (through A) | this trial's free x0]
                 dv = s.d_velocity
                 dm = s.d_magnetometer[mask]
-                J_v = -np.hstack([dv[:, 9:] @ self._A, dv[:, self._x0_idx[tid]]]) / d.sigma_radar
-                J_m = -np.hstack([dm[:, 9:] @ self._A, dm[:, self._x0_idx[tid]]]) / d.sigma_magnetometer
-                rows.append((np.vstack([J_v, J_m]), self._offsets[tid]))
+                J_v = -np.hstack([dv[:, 9:] @ self.layout.A, dv[:, self.layout.x0_index[tid]]]) / d.sigma_radar
+                J_m = -np.hstack([dm[:, 9:] @ self.layout.A, dm[:, self.layout.x0_index[tid]]]) / d.sigma_magnetometer
+                rows.append((np.vstack([J_v, J_m]), self.layout.offsets[tid]))
         for tid, prior in self.launch.items():
             r_l, J_l = prior.residual_and_jacobian(x0[tid])
             res.append(r_l)
             if sensitivities:
-                rows.append((np.hstack([np.zeros((2, n_aero)), J_l[:, self._x0_idx[tid]]]), self._offsets[tid]))
+                rows.append((np.hstack([np.zeros((2, n_aero)), J_l[:, self.layout.x0_index[tid]]]), self.layout.offsets[tid]))
         for p in self.penalties:
             r_p, J_p = p.residual_and_jacobian(self.aero, values)
             res.append(r_p)
             if sensitivities:
-                rows.append((J_p @ self._A, None))
+                rows.append((J_p @ self.layout.A, None))
         r = np.concatenate(res)
         self._best_ms = min(self._best_ms, float(np.mean(r * r)) if r.size else 0.0)
         J = self._assemble(rows, n, n_aero) if sensitivities else None
@@ -602,38 +382,7 @@ class OutputError:
         return out
 
 
-# --------------------------------------------------------------------------- bounds, envelope
-
-
-def envelope_limits(vehicle) -> dict[str, tuple[float, float]]:
-    """``[envelope.<C>] lower/upper`` tables of a vehicle description, checked.
-
-    Raises
-    ------
-    InputError
-        When a table is malformed (not numbers, ``lower >= upper``, unknown coefficient).
-    """
-    raw = vehicle.extra.get("envelope", {}) if isinstance(vehicle.extra, Mapping) else {}
-    where = str(vehicle.path or vehicle.name)
-    out: dict[str, tuple[float, float]] = {}
-    problems = []
-    if not isinstance(raw, Mapping):
-        raise InputError(Problem(where, "must be a table of [envelope.<coefficient>] tables", key="envelope"))
-    for coef, table in raw.items():
-        key = f"envelope.{coef}"
-        if coef not in vehicle.aero.tables:
-            problems.append(Problem(where, f"no coefficient table {coef} in this vehicle description", key=key))
-            continue
-        ok = isinstance(table, Mapping) and all(
-            isinstance(table.get(k), (int, float)) and not isinstance(table.get(k), bool) and math.isfinite(table[k])
-            for k in ("lower", "upper"))
-        if not ok or table["lower"] >= table["upper"]:
-            problems.append(Problem(where, "needs finite numbers lower < upper", key=key))
-            continue
-        out[coef] = (float(table["lower"]), float(table["upper"]))
-    if problems:
-        raise InputError(problems)
-    return out
+# --------------------------------------------------------------------------- bounds, grids
 
 
 #: States per trial on the uniform grid of fitted predictions (figures, stability, mean Mach).

@@ -1,21 +1,9 @@
-"""``estimates.json``: the results file of a fit, and :func:`fit_campaign`, the fit of ``bayesaero fit``.
+"""What a fit puts in ``estimates.json``, and :func:`fit_campaign`, the fit of ``bayesaero fit``.
 
-Layout (issue 4, item 7; shared with the Bayesian results, so readers should ignore keys
-they do not know)::
-
-    {"schema": "bayesaero-estimates/1",
-     "strategy": "multiple",                       # or "single"
-     "parameters": {"CD0": {"estimate": 0.55, "sd": 0.002, "status": "determined"}},
-     "trials": {"case1": {"mach_mean": 2.55, "V0": {"estimate": 885.1, "sd": 0.05}, ...}},
-     "correlation": {"names": ["CD0", ...], "matrix": [[1.0, ...]]},
-     "noise": {"case1": {"radar_m_s": 0.3, "magnetometer": 1e-7}},
-     "cost": {"case1": {"radar_per_sample": 0.01, "magnetometer_per_sample": 9e-15}},
-     "converged": true}
-
-Units: SI and radians (initial states as :data:`~bayesaero.dynamics.INITIAL_STATE_NAMES`),
-coefficients per radian. ``sd`` is ``null`` (and ``status`` "not determined", with a
-``reason``) for what the data do not determine; ``correlation`` entries of such
-parameters are ``null``. Single fits: ``parameters`` is empty and each trial holds
+The schema, its reader and writer are :mod:`bayesaero.problem.estimates` (shared with
+the Bayesian results and ``--init``). In a fit's document ``sd`` is ``null`` (and
+``status`` "not determined", with a ``reason``) for what the data do not determine;
+``correlation`` entries of such parameters are ``null``. Single fits: ``parameters`` is empty and each trial holds
 ``"coefficients": {"Cma": {"estimate", "sd", "status"}, ..., "Cma_cg": {...}}`` at its
 mean Mach number (the correlation is block-diagonal over ``<trial>.<name>``).
 ``cost`` per trial: ``radar_per_sample`` is the thesis's ``J_i / N_i`` (tables 4.1-4.2,
@@ -33,8 +21,6 @@ residual figures, ``summary.json``, ``index.html``) and, for the multiple fit,
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -42,33 +28,15 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..campaign import Campaign, load_campaign
-from ..dynamics import INITIAL_STATE_NAMES
 from ..errors import InputError, Problem
+from ..names import INITIAL_STATE_NAMES
+from ..problem.estimates import ESTIMATES_FILE, SCHEMA, clean_json, read_estimates, write_estimates
 from ..provenance import provenance
-from ..tomlfile import write_text_atomic
 from .derived import cna_from_cg_pairs, figure_data, stability_along
 from .uncertainty import Uncertainty
 
-SCHEMA = "bayesaero-estimates/1"
-ESTIMATES_FILE = "estimates.json"
+#: The fits of ``bayesaero fit --strategy``.
 STRATEGIES = ("single", "multiple")
-
-
-def _clean(value: Any) -> Any:
-    """JSON-ready copy: numpy scalars and arrays to Python, non-finite floats to None."""
-    if isinstance(value, Mapping):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def _correlation(unc: Uncertainty, names: Sequence[str] | None = None) -> dict:
@@ -118,7 +86,7 @@ def single_document(fit, campaign: Campaign, command: str | None = None) -> dict
         i += k
     v = campaign.vehicle
     pairs = cna_from_cg_pairs(fit, v.diameter_m, shape=v.aero, xcg_ref_m=v.xcg_ref_from_nose_m)
-    return _clean({
+    return clean_json({
         "schema": SCHEMA, "strategy": "single", "campaign": campaign.name, "vehicle": campaign.vehicle.name,
         "parameters": {}, "trials": trials, "correlation": {"names": names, "matrix": corr},
         "noise": noise, "cost": cost, "JN": sum(c["radar_per_sample"] for c in cost.values()),
@@ -150,7 +118,7 @@ def multiple_document(fit, campaign: Campaign, command: str | None = None) -> di
                        "pairs": [p.as_dict() for p in pairs],
                        "method_pairs": "thesis eq. 4.3 from pairs of single fits at two c.g. positions, moved to the "
                                        "pair's mean Mach number along the multiple fit's Cma"}}
-    return _clean({
+    return clean_json({
         "schema": SCHEMA, "strategy": "multiple", "campaign": campaign.name, "vehicle": campaign.vehicle.name,
         "parameters": {n: fit.entry(n) for n in fit.parameters_}, "fixed": fixed, "trials": trials,
         "correlation": _correlation(fit.uncertainty_),
@@ -160,47 +128,6 @@ def multiple_document(fit, campaign: Campaign, command: str | None = None) -> di
         "reduced_chi2": fit.uncertainty_.reduced_chi2, "note": fit.uncertainty_.note,
         "envelope": fit.envelope_, "derived": derived, "notes": fit.notes_, "provenance": _provenance(command),
     })
-
-
-def write_estimates(path: str | os.PathLike, document: Mapping[str, Any]) -> Path:
-    """Write ``estimates.json`` atomically (strict JSON: no NaN)."""
-    path = Path(path)
-    write_text_atomic(path, json.dumps(_clean(document), indent=1, allow_nan=False) + "\n")
-    return path
-
-
-def read_estimates(path: str | os.PathLike) -> dict:
-    """Read and check an ``estimates.json`` (the keys every reader relies on).
-
-    Raises
-    ------
-    InputError
-        Naming the file and the broken rule.
-    """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(Problem(str(path), f"cannot read: {exc.strerror or exc}")) from None
-    except ValueError as exc:
-        raise InputError(Problem(str(path), f"not valid JSON: {exc}")) from None
-    problems = []
-    if not isinstance(doc, dict):
-        raise InputError(Problem(str(path), "must be a JSON object"))
-    if doc.get("strategy") not in STRATEGIES + ("bayes",):
-        problems.append(Problem(str(path), f"strategy must be one of {', '.join(STRATEGIES)}", key="strategy"))
-    for key in ("parameters", "trials", "correlation", "noise", "cost"):
-        if not isinstance(doc.get(key), dict):
-            problems.append(Problem(str(path), "missing or not an object", key=key))
-    if isinstance(doc.get("trials"), dict):
-        for tid, t in doc["trials"].items():
-            for n in INITIAL_STATE_NAMES:
-                if not isinstance(t, dict) or not isinstance(t.get(n), dict) or not isinstance(t[n].get("estimate"), (int, float)):
-                    problems.append(Problem(str(path), "needs {estimate, sd} of every initial state", key=f"trials.{tid}.{n}"))
-                    break
-    if problems:
-        raise InputError(problems)
-    return doc
 
 
 def _parameter_list(parameters: str | Sequence[str] | None) -> list[str] | None:

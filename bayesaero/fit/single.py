@@ -47,14 +47,16 @@ import numpy as np
 
 from ..aero import AeroDescription, CoefficientTable
 from ..campaign import Campaign
-from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4, TrialSolution
 from ..errors import InputError, Problem
+from ..names import INITIAL_STATE_NAMES
+from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, TrialData, trial_data
 from ..stability import cma_at_cg
+from ..vehicle import Envelope
 from .first_guess import FirstGuess, first_guess, nominal_constants
 from .derived import residuals_of, trial_costs
-from .residuals import (EnvelopePenalty, LaunchDirection, Minimum, OutputError, TrialData, check_bounds, envelope_limits,
-                        fit_selected, flight_ranges, minimize, state_grid, trial_data)
+from .residuals import (EnvelopePenalty, Minimum, OutputError, check_bounds, fit_selected, flight_ranges, minimize,
+                        state_grid)
 from .uncertainty import DETERMINED, Uncertainty, coefficient_sd, with_held, x0_magnitudes
 
 #: Default bounds of the initial state about the start: keep proposals physical.
@@ -183,7 +185,8 @@ class SingleFit:
     rcond, max_relative_sd : float
         "Not determined" thresholds (:func:`~bayesaero.fit.uncertainty.cramer_rao`).
     launch_direction_sd_deg : float or None
-        sd of the stated line of fire (:class:`~bayesaero.fit.residuals.LaunchDirection`);
+        sd of the stated line of fire (:class:`~bayesaero.problem.launch.LaunchDirection`),
+        deg; default the posterior's :data:`~bayesaero.problem.launch.LAUNCH_DIRECTION_SD_DEG`.
         None: not used (then one attitude combination is usually not determined).
     restart_chi2 : float or None
         With known noise, a trial whose reduced chi-square ends above this is fitted again
@@ -209,7 +212,8 @@ class SingleFit:
                  x0: Mapping[str, Mapping[str, float]] | None = None, start: Mapping[str, Any] | None = None,
                  bounds: Mapping[str, tuple[float, float]] | None = None, envelope: bool = True, max_nfev: int = 200,
                  x_scale: str | np.ndarray = "magnitude", rcond: float = 1e-9, max_relative_sd: float = 1.0,
-                 launch_direction_sd_deg: float | None = 1.0, slopes: bool = True, restart_chi2: float | None = 2.0):
+                 launch_direction_sd_deg: float | None = LAUNCH_DIRECTION_SD_DEG, slopes: bool = True,
+                 restart_chi2: float | None = 2.0):
         self.coefficients = coefficients
         self.shape = shape
         self.slopes = slopes
@@ -257,7 +261,7 @@ class SingleFit:
     def fit(self, campaign: Campaign) -> "SingleFit":
         """Fit every trial; returns self."""
         coefs = self._check(campaign)
-        envelope = envelope_limits(campaign.vehicle) if self.envelope else {}
+        envelope = dict(campaign.vehicle.envelopes) if self.envelope else {}
         self.results_: dict[str, TrialFit] = {}
         for tid, trial in campaign.trials.items():
             result = self._fit_trial(trial, campaign.vehicle, coefs, envelope)
@@ -308,7 +312,7 @@ class SingleFit:
             aero = AeroDescription(tables)
         return aero.with_values(upd), start
 
-    def _fit_trial(self, trial, vehicle, coefs: list[str], envelope: Mapping[str, tuple[float, float]],
+    def _fit_trial(self, trial, vehicle, coefs: list[str], envelope: Mapping[str, Envelope],
                    nominal_moments: bool = False) -> TrialFit:
         tid = trial.id
         notes: list[str] = []
@@ -343,7 +347,7 @@ class SingleFit:
         mrange, at_max = flight_ranges(sols)
         mach = float(np.mean(sols[tid].states[:, 0])) / data.case.constants.a
         envelope_coefs = [c for c in envelope if c in coefs]
-        penalties = [EnvelopePenalty.on_grid(c, *envelope[c], mrange, at_max) for c in envelope_coefs]
+        penalties = [EnvelopePenalty.on_grid(envelope[c], mrange, at_max) for c in envelope_coefs]
         aero = self._clip_into_envelope(aero, penalties, notes)
         free = self._parameters(aero, coefs, mach)
         magnitude = self._magnitudes(aero, free, mrange, at_max)
@@ -411,15 +415,11 @@ class SingleFit:
     def _clip_into_envelope(self, aero: AeroDescription, penalties: Sequence[EnvelopePenalty], notes: list[str]) -> AeroDescription:
         """Move a start that lies outside an envelope onto its nearest edge (the penalty's wall is steep)."""
         for p in penalties:
-            c = p.values(aero, aero.vector)
-            shift = 0.0
-            if c.max() > p.upper:
-                shift = p.upper - c.max()
-            elif c.min() < p.lower:
-                shift = p.lower - c.min()
+            over, under = p.excess(p.values(aero, aero.vector))
+            shift = -over if over > 0 else (under if under > 0 else 0.0)
             if shift:
                 name = f"{p.coefficient}0"
-                notes.append(f"start of {p.coefficient} moved by {shift:.3g} into its envelope [{p.lower:g}, {p.upper:g}]")
+                notes.append(f"start of {p.coefficient} moved by {shift:.3g} into its envelope {p.envelope.describe()}")
                 aero = aero.with_values({name: aero.values[name] + shift})
         return aero
 
@@ -474,7 +474,7 @@ class SingleFit:
             out[c] = entry
         if "Cma" in out:
             model = trial.model
-            dx = (model.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / model.diameter_m
+            dx = vehicle.cg_offset(model)
             value = float(cma_at_cg(out["Cma"]["estimate"], out.get("CD", {}).get("estimate", 0.0),
                                     out.get("CLa", {}).get("estimate", 0.0), dx))
             g = np.zeros(len(names))

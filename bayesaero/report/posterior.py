@@ -96,8 +96,8 @@ def cmq_band_data(tree, aero, *, mach: Sequence[float] | None = None, alpha_t: f
         Gives the design over Mach.
     mach : sequence, optional
         Default: 60 points over the envelope's Mach range or 0.5 ... 3.
-    envelope : Envelope, optional
-        :class:`bayesaero.bayes.priors.Envelope`; its bounds at the grid points with the
+    envelope : EnvelopeGrid, optional
+        :class:`bayesaero.bayes.priors.EnvelopeGrid`; its bounds at the grid points with the
         smallest alpha_t are returned as ``lower``/``upper`` curves over its Mach.
     truth : AeroDescription or vector, optional
     """

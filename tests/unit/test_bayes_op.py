@@ -10,7 +10,8 @@ import pytensor.tensor as pt
 import pytest
 
 from bayesaero.bayes import build_model
-from bayesaero.bayes.op import CampaignLogLik, build_trial_data
+from bayesaero.bayes.op import CampaignLogLik
+from bayesaero.problem import TrialData
 from bayesaero.engine import RK4, loglik
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
@@ -25,7 +26,8 @@ def campaign():
 @pytest.fixture(scope="module")
 def op_inputs(campaign):
     aero = campaign.truth
-    tds = [build_trial_data(t, campaign.vehicle, aero, t.truth_x0, aero.vector, (t.noise.radar_m_s, t.noise.magnetometer))
+    tds = [TrialData.of_trial(t, campaign.vehicle, sigma_radar=t.noise.radar_m_s, sigma_magnetometer=t.noise.magnetometer,
+                              x0=t.truth_x0).with_calibrated_step(aero, t.truth_x0, aero.vector)
            for t in campaign.trials.values()]
     V = np.tile(aero.vector, (len(tds), 1))
     X = np.array([t.truth_x0 for t in campaign.trials.values()])

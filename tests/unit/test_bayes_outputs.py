@@ -6,7 +6,7 @@ import numpy as np
 import xarray as xr
 
 from bayesaero.bayes import model as model_mod
-from bayesaero.bayes.priors import Envelope
+from bayesaero.bayes.priors import EnvelopeGrid
 from bayesaero.bayes.sample import _per_trial_values, envelope_pressures
 
 
@@ -14,7 +14,7 @@ def _fake(draws_aero, dev=None):
     names = ("Cmq0", "Cmq1")
     m = np.array([1.0, 2.0, 3.0])
     design = np.stack([np.ones(3), m - 2.0], axis=1)  # Cmq(M) = Cmq0 + Cmq1 (M - 2)
-    env = Envelope("Cmq", m, np.zeros(3), design, np.full(3, -2.0), np.full(3, 2.0))
+    env = EnvelopeGrid("Cmq", m, np.zeros(3), design, np.full(3, -2.0), np.full(3, 2.0))
     hier = {"Cmq0": [0, 1]} if dev is not None else {}
     info = SimpleNamespace(parameter_names=names, trial_ids=("t1", "t2"), hierarchy=hier, envelopes=[env],
                            model_names=("A", "B"))

@@ -9,7 +9,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from bayesaero.bayes.model import hierarchy_basis
-from bayesaero.bayes.priors import Envelope, coefficient_design
+from bayesaero.bayes.priors import EnvelopeGrid, coefficient_design
 from bayesaero.report.posterior import (cmq_band_data, plot_cmq_bands, plot_contraction, plot_posterior_correlation,
                                         write_posterior_figures)
 from bayesaero.vehicle import load_vehicle
@@ -57,7 +57,7 @@ def test_cmq_bands_follow_the_draws_and_show_the_envelope(probe, tmp_path):
     tree = _tree(aero, np.random.default_rng(0))
     m = np.linspace(0.8, 3.0, 5)
     a = np.zeros_like(m)
-    env = Envelope("Cmq", m, a, coefficient_design(aero, "Cmq", m, a), np.full(5, -2.0), np.full(5, 2.0))
+    env = EnvelopeGrid("Cmq", m, a, coefficient_design(aero, "Cmq", m, a), np.full(5, -2.0), np.full(5, 2.0))
     data = cmq_band_data(tree, aero, envelope=env, truth=aero)
     G = coefficient_design(aero, "Cmq", data["mach"], 0.0)
     draws = tree["posterior"]["aero"].stack(s=("chain", "draw")).transpose("s", "parameter").values @ G.T

@@ -15,7 +15,7 @@ import pytest
 
 from bayesaero.fit.first_guess import (drag_from_radar, first_guess, moments_from_yaw, unwrap_with_gaps,
                                        yaw_from_axial)
-from bayesaero.fit.residuals import difference_noise
+from bayesaero.problem import difference_noise
 from bayesaero.simulate import simulate
 from bayesaero.stability import epicyclic_modes
 

@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from bayesaero.campaign import MagnetometerSeries, Noise
 from bayesaero.errors import InputError, IntegrationError
-from bayesaero.fit.residuals import (EnvelopePenalty, Failure, LaunchDirection, OutputError, check_bounds, minimize,
-                                     trial_data, velocity_direction)
+from bayesaero.fit.residuals import EnvelopePenalty, Failure, OutputError, check_bounds, minimize
+from bayesaero.problem import LaunchDirection, trial_data
 from bayesaero.simulate import simulate
+from bayesaero.vehicle import Envelope
 
 IDS = ("case1", "case5")
 
@@ -136,7 +136,7 @@ def test_minimize_survives_rejected_proposals(campaign):
 
 def test_envelope_penalty_is_zero_inside_and_steep_outside(space_probe_plan):
     aero = space_probe_plan.vehicle.aero
-    pen = EnvelopePenalty.on_grid("Cmq", -2.0, 2.0, (1.0, 3.0), math.radians(20))
+    pen = EnvelopePenalty.on_grid(space_probe_plan.vehicle.envelopes["Cmq"], (1.0, 3.0), math.radians(20))
     r, J = pen.residual_and_jacobian(aero, aero.vector)
     assert not r.any() and not J.any()
     values = aero.vector.copy()
@@ -147,29 +147,23 @@ def test_envelope_penalty_is_zero_inside_and_steep_outside(space_probe_plan):
     assert rep["active"] and rep["max_violation"] > 0
 
 
-def test_launch_direction_of_a_planned_state(campaign):
-    trial = campaign.trials["case5"]
-    g, c = velocity_direction(trial.truth_x0)
-    assert g == pytest.approx(math.radians(trial.launch.elevation_deg), abs=0.01)
-    assert c == pytest.approx(math.radians(trial.launch.azimuth_deg), abs=0.01)
-
-
-def test_trial_without_magnetometer_after_free_flight_is_refused(campaign):
-    trial = campaign.trials["case1"]
-    m = trial.magnetometer
-    early = MagnetometerSeries(m.time_s, np.where((m.time_s >= trial.launch.free_flight_from_s)[:, None], np.nan, m.values))
-    with pytest.raises(InputError, match="magnetometer samples after free flight") as err:
-        trial_data(dataclasses.replace(trial, magnetometer=early), campaign.vehicle)
-    assert err.value.problems[0].key == "magnetometer"
-
-
-def test_unknown_noise_is_estimated(campaign):
-    trial = dataclasses.replace(campaign.trials["case5"], noise=Noise(None, None))
-    d = trial_data(trial, campaign.vehicle)
-    assert d.radar_noise_estimated and d.magnetometer_noise_estimated
-    # From 41 radar samples (0.08 s) the high-pass estimate is rough; the fit refines it.
-    assert d.sigma_radar == pytest.approx(0.3, rel=0.5)
-    assert d.sigma_magnetometer == pytest.approx(1e-7, rel=0.5)
+def test_envelope_penalty_follows_per_mach_bounds(space_probe_plan):
+    """Bounds given over Mach are interpolated on the grid; the wall sits where the bound is."""
+    aero = space_probe_plan.vehicle.aero
+    env = Envelope("Cmq", (-2.0, -1.0), (0.8, 2.0), (1.0, 3.0))
+    pen = EnvelopePenalty.on_grid(env, (1.0, 3.0), math.radians(20))
+    lo, hi = env.bounds(pen.mach)
+    np.testing.assert_allclose(pen.lower, lo)
+    np.testing.assert_allclose(pen.upper, 0.8 + 0.6 * (pen.mach - 1.0))
+    assert pen.tolerance == pytest.approx(1e-3 * 2.8)                     # of the narrowest width (Mach 1)
+    c = pen.values(aero, aero.vector)
+    r, _ = pen.residual_and_jacobian(aero, aero.vector)
+    outside = (c > pen.upper) | (c < pen.lower)
+    # The nominal Cmq (0.93 at Mach 1) leaves the envelope near Mach 1 only.
+    assert outside.any() and pen.mach[outside].max() < 1.5
+    np.testing.assert_array_equal(r > 0, outside)
+    rep = pen.report(aero, aero.vector)
+    assert rep["lower"] == [-2.0, -1.0] and rep["mach"] == [1.0, 3.0] and rep["active"]
 
 
 def test_bounds_that_exclude_the_start_are_refused():

@@ -351,7 +351,7 @@ def test_free_flight_model_is_the_engine_model(vehicle, model):
     case = FlightCase.from_parts("t", v, v.model(model), density_kg_m3=1.225, speed_of_sound_m_s=340.3,
                                  earth_field=(2.10e-5, 0.05e-5, 4.30e-5), t0=0.0, radar_time=[], magnetometer_time=[])
     aero = v.aero
-    f = dynamics.numpy_rhs(aero.weight_matrix(), case.mach_ref, case.alpha_bar, case.constants.vector())
+    f = dynamics.numpy_rhs(aero.weight_matrix(), aero.mach_ref, aero.alpha_bar, case.constants.vector())
     expected = f(0.0, x)[:9]
     subs = dict(zip(X, [sp.Float(xi, 30) for xi in x[:9]]))
     subs.update({t: sp.Float(aero.values[t.name], 30) for t in theta})

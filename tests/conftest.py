@@ -25,3 +25,16 @@ def plan_case(plan, trial, duration_s=None, radar_hz=None, mag_hz=None):
     rt = t0 + np.arange(int(dur * (radar_hz or trial.radar_rate_hz)) + 1) / (radar_hz or trial.radar_rate_hz)
     mt = t0 + np.arange(int(dur * (mag_hz or trial.magnetometer_rate_hz)) + 1) / (mag_hz or trial.magnetometer_rate_hz)
     return plan.flight_case(trial, rt, mt)
+
+
+@pytest.fixture(scope="module")
+def short_finner_campaign(basic_finner_plan):
+    """Basic Finner trials case1 and case5 cut to 0.08 s with a 2 kHz magnetometer and a
+    2 ms telemetry dropout, simulated with the plan's noise (seed 1): fast, with gaps."""
+    import dataclasses
+
+    from bayesaero.simulate import simulate
+
+    trials = tuple(dataclasses.replace(t, duration_s=0.08, magnetometer_rate_hz=2000.0, magnetometer_dropouts_s=((0.05, 0.052),))
+                   for t in basic_finner_plan.trials if t.id in ("case1", "case5"))
+    return simulate(dataclasses.replace(basic_finner_plan, trials=trials), seed=1)

@@ -16,8 +16,8 @@ Free set. By default the weights the least-squares fit estimates
 else the Mach terms) are sampled and the incidence terms held at nominal; ``free="all"``
 samples all of them. On the built-in Basic Finner campaign this default posterior agrees
 with the fit (means within 0.1 sd, sds within 10 %) and its 90 % intervals cover the
-truth wherever the fit is within 1.6 sd of it (all but the CD trio, which the data put 1.75
-sd off in the fit and the posterior alike).
+truth wherever the fit is within 1.6 sd of it (all but the CD trio, which the data put 1.76
+sd off in the fit and 1.79 in the posterior).
 
 Noise. When a trial's noise is known (``trial.noise``, simulated or from the range's
 sensor calibration) and ``noise="auto"``, it is fixed; otherwise (or with
@@ -159,7 +159,7 @@ def hierarchy_basis(models: Sequence, parameter: str, vehicle, shared: np.ndarra
     m = len(models)
     A = [np.ones(m)]
     if parameter.startswith("Cma"):
-        dx = np.array([(mo.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / mo.diameter_m for mo in models])
+        dx = np.array([vehicle.cg_offset(mo) for mo in models])
         A.append(dx)
     if shared is not None:
         shared = np.asarray(shared, float).reshape(m, -1)

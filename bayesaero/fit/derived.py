@@ -25,6 +25,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..aero import AeroDescription
+from ..problem import x0_parameter
 from ..stability import cma_at_cg, epicyclic_modes
 from .uncertainty import coefficient_sd, term_gradient
 
@@ -324,7 +325,7 @@ def figure_data(fit, title: str, n_mach: int = 40) -> FitFigureData:
     blocks = []
     for tid, r in fit.results_.items():
         keep = [n for n in r.uncertainty.names if "." not in n]
-        names += [f"{tid}.{n}" for n in keep]
+        names += [x0_parameter(tid, n) for n in keep]
         blocks.append(r.uncertainty.subset(keep).correlation)
     corr = np.zeros((len(names), len(names)))
     i = 0

@@ -42,7 +42,7 @@ from ..campaign import Campaign
 from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4
 from ..errors import InputError, IntegrationError, Problem
-from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection
+from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, x0_parameter
 from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters
 from .derived import cna_curve, residuals_of, stability_along, trial_costs
 from .residuals import EnvelopePenalty, OutputError, fit_selected, flight_ranges, state_grid
@@ -194,10 +194,10 @@ class MultipleFit:
             if tid not in campaign.trials:
                 problems.append(Problem("x0", f"no trial {tid!r} in the campaign", key=tid))
                 continue
-            problems += [Problem("x0", f"unknown initial state; known: {', '.join(INITIAL_STATE_NAMES)}", key=f"{tid}.{n}")
+            problems += [Problem("x0", f"unknown initial state; known: {', '.join(INITIAL_STATE_NAMES)}", key=x0_parameter(tid, n))
                          for n in table if n not in INITIAL_STATE_NAMES]
         known = set(vehicle.aero.parameter_names) | set(INITIAL_STATE_NAMES) | {
-            f"{t}.{n}" for t in campaign.trials for n in INITIAL_STATE_NAMES}
+            x0_parameter(t, n) for t in campaign.trials for n in INITIAL_STATE_NAMES}
         problems += [Problem("bounds", "unknown parameter: give a weight (CD0, ...) or an initial state (V0, case1.V0)",
                              key=k) for k in (self.bounds or {}) if k not in known]
         if problems:
@@ -242,14 +242,14 @@ class MultipleFit:
                              f"({c.min():.3g} ... {c.max():.3g}); the penalty pulls it in")
         magnitude = dict(zip(free, aero_magnitudes(aero, free, mrange, at_max)))
         for tid in campaign.trials:
-            magnitude.update(zip((f"{tid}.{n}" for n in INITIAL_STATE_NAMES), x0_magnitudes(x0[tid])))
+            magnitude.update(zip((x0_parameter(tid, n) for n in INITIAL_STATE_NAMES), x0_magnitudes(x0[tid])))
         defaults = {}
         for tid in campaign.trials:
             for i, n in enumerate(INITIAL_STATE_NAMES):
                 w = X0_HALF_WIDTH.get(n)
                 if w:
-                    defaults[f"{tid}.{n}"] = (x0[tid][i] - w, x0[tid][i] + w)
-            defaults[f"{tid}.V0"] = (0.8 * x0[tid][0], 1.2 * x0[tid][0])
+                    defaults[x0_parameter(tid, n)] = (x0[tid][i] - w, x0[tid][i] + w)
+            defaults[x0_parameter(tid, "V0")] = (0.8 * x0[tid][0], 1.2 * x0[tid][0])
 
         def make_problem(free_now, data_now, x0_now):
             return OutputError(data_now, start_aero, free_now, x0_now, solver=self.solver, launch=launch,
@@ -275,7 +275,7 @@ class MultipleFit:
         problem, m = sel.problem, sel.minimum
         vals, x0_fit = problem.unpack(m.theta)
         fitted = aero.with_values(dict(zip(aero.parameter_names, vals)))
-        all_names = list(free) + [f"{tid}.{n}" for tid in campaign.trials for n in INITIAL_STATE_NAMES]
+        all_names = list(free) + [x0_parameter(tid, n) for tid in campaign.trials for n in INITIAL_STATE_NAMES]
         unc = with_held(sel.uncertainty, sel.held, all_names, dict(zip(aero.parameter_names, vals)))
         ev = problem.evaluate(m.theta, sensitivities=False, state_time={d.trial_id: state_grid(d.case) for d in sel.data})
         self.parameters_ = list(free)

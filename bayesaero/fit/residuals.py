@@ -16,12 +16,12 @@ Layout of the parameter vector ``theta`` of :class:`OutputError`::
 
     [ free aerodynamic weights (shared by all trials) | free x0 of trial 1 | trial 2 | ... ]
 
-(:class:`~bayesaero.problem.layout.ParameterLayout`), so the Jacobian is block-sparse: every trial's rows touch the shared columns and its
-own x0 block only. :meth:`OutputError.jacobian` returns it dense (default) or as a
+(:class:`~bayesaero.problem.layout.ParameterLayout`), so the Jacobian is block-sparse:
+every trial's rows touch the shared columns and its own x0 block only. :meth:`OutputError.jacobian` returns it dense (default) or as a
 ``scipy.sparse`` CSR matrix. Dense is the default because at these sizes it is much
 faster: on the 10 kHz Basic Finner campaign (5 trials, 45 770 residuals, 59 parameters)
 the exact trust-region solver on the dense matrix (one SVD per iteration, about 0.2 s)
-converges in 8 iterations (3 s on one core), while the LSMR solver that a sparse matrix
+converges in 7 iterations (3 s on one quiet core), while the LSMR solver that a sparse matrix
 implies had not converged after 99 iterations (13 s); see ``benchmarks/bench_fit.py``.
 
 The data of a trial (samples after free flight, masks, noise) are a

@@ -30,6 +30,7 @@ import numpy as np
 from ..campaign import Campaign, load_campaign
 from ..errors import InputError, Problem
 from ..names import INITIAL_STATE_NAMES
+from ..problem import x0_parameter
 from ..problem.estimates import ESTIMATES_FILE, SCHEMA, clean_json, read_estimates, write_estimates
 from ..provenance import provenance
 from .derived import cna_from_cg_pairs, figure_data, stability_along
@@ -62,7 +63,7 @@ def single_document(fit, campaign: Campaign, command: str | None = None) -> dict
     for tid, r in fit.results_.items():
         entry: dict[str, Any] = {"mach_mean": r.mach_mean, "alpha_t_mean_deg": r.alpha_t_mean_deg}
         for n in INITIAL_STATE_NAMES:
-            entry[n] = r.uncertainty.entry(f"{tid}.{n}")
+            entry[n] = r.uncertainty.entry(x0_parameter(tid, n))
         entry["coefficients"] = r.coefficients
         entry["converged"] = r.converged
         entry["n_iterations"] = r.n_iterations
@@ -75,7 +76,7 @@ def single_document(fit, campaign: Campaign, command: str | None = None) -> dict
         trials[tid] = entry
         noise[tid] = _noise(r.data)
         cost[tid] = fit.cost_[tid]
-        names += [f"{tid}.{n}" if "." not in n else n for n in r.uncertainty.names]
+        names += [x0_parameter(tid, n) if "." not in n else n for n in r.uncertainty.names]
         blocks.append(r.uncertainty.correlation)
         notes += [f"{tid}: {n}" for n in r.notes]
     corr = np.full((len(names), len(names)), 0.0)
@@ -108,7 +109,7 @@ def multiple_document(fit, campaign: Campaign, command: str | None = None) -> di
                                  "alpha_t_mean_deg": float(np.degrees(np.mean(
                                      np.arccos(np.clip(np.cos(x[:, 1]) * np.cos(x[:, 2]), -1, 1)))))}
         for n in INITIAL_STATE_NAMES:
-            entry[n] = fit.entry(f"{tid}.{n}")
+            entry[n] = fit.entry(x0_parameter(tid, n))
         entry["stability"] = fit.stability_[tid]
         trials[tid] = entry
     fixed = {n: v for n, v in fit.values_.items() if n not in fit.parameters_}

@@ -50,7 +50,7 @@ from ..campaign import Campaign
 from ..engine import RK4, TrialSolution
 from ..errors import InputError, Problem
 from ..names import INITIAL_STATE_NAMES
-from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, TrialData, trial_data
+from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, TrialData, trial_data, x0_parameter
 from ..stability import cma_at_cg
 from ..vehicle import Envelope
 from .first_guess import FirstGuess, first_guess, nominal_constants
@@ -247,8 +247,8 @@ class SingleFit:
             else:
                 for n in self.x0[tid]:
                     if n not in INITIAL_STATE_NAMES:
-                        problems.append(Problem("x0", f"unknown initial state; known: {', '.join(INITIAL_STATE_NAMES)}", key=f"{tid}.{n}"))
-        known = set(have) | set(INITIAL_STATE_NAMES) | {f"{t}.{n}" for t in campaign.trials for n in INITIAL_STATE_NAMES}
+                        problems.append(Problem("x0", f"unknown initial state; known: {', '.join(INITIAL_STATE_NAMES)}", key=x0_parameter(tid, n)))
+        known = set(have) | set(INITIAL_STATE_NAMES) | {x0_parameter(t, n) for t in campaign.trials for n in INITIAL_STATE_NAMES}
         for k in (self.bounds or {}):
             if k not in known:
                 problems.append(Problem("bounds", "unknown parameter: give a coefficient (CD, Cma, ...) or an initial "
@@ -335,7 +335,7 @@ class SingleFit:
         stage1 = OutputError([data], aero, [], {tid: x0}, solver=self.solver, launch=launch)
         th = stage1.pack()
         lo, hi = resolve_bounds(stage1.parameter_names, th, self._x0_bounds(tid),
-                                {f"{tid}.{n}": v for n, v in x0_lo.items()})
+                                {x0_parameter(tid, n): v for n, v in x0_lo.items()})
         m1 = minimize(stage1, th, lo, hi, x_scales(x0_magnitudes(x0), self.x_scale), max_nfev=self.max_nfev)
         _, x0_map = stage1.unpack(m1.theta)
         x0 = x0_map[tid]
@@ -351,9 +351,9 @@ class SingleFit:
         aero = self._clip_into_envelope(aero, penalties, notes)
         free = self._parameters(aero, coefs, mach)
         magnitude = self._magnitudes(aero, free, mrange, at_max)
-        magnitude.update(zip((f"{tid}.{n}" for n in INITIAL_STATE_NAMES), x0_magnitudes(x0)))
+        magnitude.update(zip((x0_parameter(tid, n) for n in INITIAL_STATE_NAMES), x0_magnitudes(x0)))
         user = self._coef_bounds(tid, aero, mach)
-        x0_defaults = {f"{tid}.{n}": v for n, v in x0_lo.items()}
+        x0_defaults = {x0_parameter(tid, n): v for n, v in x0_lo.items()}
 
         def make_problem(free_now, data_now, x0_now):
             return OutputError(data_now, aero, free_now, x0_now, solver=self.solver, launch=launch, penalties=penalties)
@@ -367,7 +367,7 @@ class SingleFit:
         values, x0_map = problem.unpack(m2.theta)
         x0 = x0_map[tid]
         fitted = aero.with_values(dict(zip(aero.parameter_names, values)))
-        unc = with_held(sel.uncertainty, held, list(free) + [f"{tid}.{n}" for n in INITIAL_STATE_NAMES],
+        unc = with_held(sel.uncertainty, held, list(free) + [x0_parameter(tid, n) for n in INITIAL_STATE_NAMES],
                         {n: 0.0 for n in free})
         # Fitted prediction with states, for costs, stability and figures.
         sol = problem.evaluate(m2.theta, sensitivities=False, state_time={tid: state_grid(data.case)}).solutions[tid]

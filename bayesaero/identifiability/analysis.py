@@ -77,6 +77,7 @@ from ..campaign import Campaign
 from ..dynamics import INITIAL_STATE_NAMES, total_angle_of_attack
 from ..engine import FlightCase, solve
 from ..errors import InputError, Problem
+from ..problem import split_x0_parameter, x0_parameter
 from ..tomlfile import write_text_atomic
 from .sensitivity import (
     BEAM_WIDTH,
@@ -230,8 +231,8 @@ def parameter_scales(names: Sequence[str], campaign: Campaign, values: np.ndarra
         if scales and name in scales:
             out.append(abs(float(scales[name])))
             continue
-        if "." in name:
-            tid, state = name.split(".", 1)
+        if split_x0_parameter(name):
+            tid, state = split_x0_parameter(name)
             v = float(x0[tid][INITIAL_STATE_NAMES.index(state)])
             out.append(abs(v) if v != 0 else 1.0)
             continue
@@ -281,7 +282,7 @@ def resolve_parameters(names: Sequence[str] | str | None, campaign: Campaign, tr
     every aerodynamic weight of the vehicle.
     """
     aero_names = campaign.vehicle.aero.parameter_names
-    x0_cols = [f"{t}.{s}" for t in trials for s in INITIAL_STATE_NAMES]
+    x0_cols = [x0_parameter(t, s) for t in trials for s in INITIAL_STATE_NAMES]
     names = _split(names)
     if names is None:
         return tuple(([] if stage == "aero" else x0_cols) + ([] if stage == "initial" else list(aero_names)))
@@ -291,7 +292,7 @@ def resolve_parameters(names: Sequence[str] | str | None, campaign: Campaign, tr
         if name in aero_names:
             cols = [name]
         elif name in INITIAL_STATE_NAMES:
-            cols = [f"{t}.{name}" for t in trials]
+            cols = [x0_parameter(t, name) for t in trials]
         elif name in x0_cols:
             cols = [name]
         else:
@@ -327,12 +328,13 @@ def build_global_sensitivity(campaign: Campaign, parameters: Sequence[str], chan
     sol = solve(cases, aero, values, {t: x0[t] for t in trials}, sensitivities=True,
                 state_time={c.id: c.radar_time if c.radar_time.size else c.magnetometer_time for c in cases})
     engine_names = sol[trials[0]].parameter_names
-    column_trial = np.array([trials.index(p.split(".")[0]) if "." in p else -1 for p in parameters])
+    split = [split_x0_parameter(p) for p in parameters]
+    column_trial = np.array([trials.index(sp[0]) if sp else -1 for sp in split])
     blocks_j, blocks_y, blocks_s, row_t, row_c = [], [], [], [], []
     envelope = {}
     for ti, tid in enumerate(trials):
         s, trial = sol[tid], campaign.trials[tid]
-        take = [engine_names.index(p.split(".")[1]) if "." in p else engine_names.index(p) for p in parameters]
+        take = [engine_names.index(sp[1] if sp else p) for p, sp in zip(parameters, split)]
         own = (column_trial < 0) | (column_trial == ti)
         for ch in channels:
             if ch == "radar":

@@ -1,12 +1,11 @@
 """Weighted residuals, the assembled Jacobian, rejected proposals, penalties and input checks.
 
-Trials: the built-in Basic Finner plan cut to 0.08 s of flight with a 2 kHz magnetometer
-(fast), simulated with the plan's noise.
+Trials: ``short_finner_campaign`` (conftest: two Basic Finner trials, 0.08 s, 2 kHz
+magnetometer with a dropout).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -15,17 +14,12 @@ import pytest
 from bayesaero.errors import InputError, IntegrationError
 from bayesaero.fit.residuals import EnvelopePenalty, Failure, OutputError, check_bounds, minimize
 from bayesaero.problem import LaunchDirection, trial_data
-from bayesaero.simulate import simulate
 from bayesaero.vehicle import Envelope
-
-IDS = ("case1", "case5")
 
 
 @pytest.fixture(scope="module")
-def campaign(basic_finner_plan):
-    trials = tuple(dataclasses.replace(t, duration_s=0.08, magnetometer_rate_hz=2000.0, magnetometer_dropouts_s=((0.05, 0.052),))
-                   for t in basic_finner_plan.trials if t.id in IDS)
-    return simulate(dataclasses.replace(basic_finner_plan, trials=trials), seed=1)
+def campaign(short_finner_campaign):
+    return short_finner_campaign
 
 
 def problem(campaign, free=("CD0", "Cma0", "Cmq0"), **kw):
@@ -100,7 +94,7 @@ def test_a_tumbling_proposal_gets_a_large_finite_residual(campaign):
     ev = p.evaluate(bad)
     assert ev.failure is not None and "tumbles" in ev.failure.reason
     assert np.all(np.isfinite(ev.residual)) and ev.residual @ ev.residual > 10 * (good.residual @ good.residual)
-    assert p.failures and p.failures[-1].trial in IDS
+    assert p.failures and p.failures[-1].trial in campaign.trials
     with pytest.raises(IntegrationError):
         p.evaluate(bad, raise_on_failure=True)
     # The start itself must integrate: minimize says so instead of optimising from garbage.

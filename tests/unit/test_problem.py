@@ -1,7 +1,7 @@
 """The shared estimation problem: trial data, launch direction, parameter layout, estimates.json.
 
-Trials: the built-in Basic Finner plan cut to 0.08 s of flight with a 2 kHz magnetometer
-and a telemetry dropout, simulated with the plan's noise.
+Trials: ``short_finner_campaign`` (conftest: two Basic Finner trials, 0.08 s, 2 kHz
+magnetometer with a dropout).
 """
 
 from __future__ import annotations
@@ -20,16 +20,10 @@ from bayesaero.engine import FlightCase, free_flight_samples
 from bayesaero.errors import InputError
 from bayesaero.problem import (LAUNCH_DIRECTION_SD, LAUNCH_DIRECTION_SD_DEG, LaunchDirection, ParameterLayout, TrialData,
                                flight_path_angles, launch_direction_logp, read_init, trial_data, write_estimates)
-from bayesaero.simulate import simulate
-
-IDS = ("case1", "case5")
-
 
 @pytest.fixture(scope="module")
-def campaign(basic_finner_plan):
-    trials = tuple(dataclasses.replace(t, duration_s=0.08, magnetometer_rate_hz=2000.0, magnetometer_dropouts_s=((0.05, 0.052),))
-                   for t in basic_finner_plan.trials if t.id in IDS)
-    return simulate(dataclasses.replace(basic_finner_plan, trials=trials), seed=1)
+def campaign(short_finner_campaign):
+    return short_finner_campaign
 
 
 # --------------------------------------------------------------------------- trial data

@@ -82,3 +82,28 @@ def test_unknown_vehicle_lists_the_known_ones():
 def test_spline_start_is_in_radians():
     sp = load_vehicle("space_probe")
     assert sp.aero.tables["Cmq"].alpha_bar == pytest.approx(math.radians(10.0))
+
+
+def test_envelopes_are_typed_once(tmp_path):
+    """``[envelope.<C>]`` becomes one checked :class:`Envelope` (numbers or lists over Mach)."""
+    sp = load_vehicle("space_probe")
+    (env,) = sp.envelopes.values()
+    assert env.coefficient == "Cmq" and env.is_constant and env.as_dict() == {"lower": -2.0, "upper": 2.0}
+    assert "envelope" not in sp.extra
+    lo, hi = env.bounds(np.array([0.5, 2.0]))
+    np.testing.assert_array_equal(lo, [-2.0, -2.0])
+    np.testing.assert_array_equal(hi, [2.0, 2.0])
+    f = tmp_path / "v.toml"
+    f.write_text(GOOD + "\n[envelope.Cmq]\nmach = [1.0, 2.0, 3.0]\nlower = [-30.0, -20.0, -10.0]\nupper = 0.0\n")
+    env = load_vehicle(f).envelopes["Cmq"]
+    assert env.mach == (1.0, 2.0, 3.0) and env.upper == (0.0, 0.0, 0.0)
+    lo, hi = env.bounds(np.array([0.5, 1.5, 3.5]))
+    np.testing.assert_allclose(lo, [-30.0, -25.0, -10.0])                # held beyond the ends
+    assert "over Mach 1-3" in env.describe()
+
+
+def test_cg_offset_is_calibres_aft_of_the_reference():
+    bf = load_vehicle("basic_finner")
+    b2 = bf.models["B2"]
+    assert bf.cg_offset(b2) == pytest.approx((0.1827 - bf.xcg_ref_from_nose_m) / b2.diameter_m)
+    assert bf.cg_offset(bf.models["A2"]) == 0.0

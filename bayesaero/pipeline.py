@@ -88,7 +88,8 @@ def run_fit(campaign_path_or_campaign: str | os.PathLike | Campaign, strategy: s
     from .errors import InputError, Problem
     from .fit import fit_campaign
     from .fit.derived import figure_data
-    from .fit.results import ESTIMATES_FILE, STRATEGIES, write_estimates
+    from .fit.results import STRATEGIES
+    from .problem.estimates import ESTIMATES_FILE, write_estimates
 
     if strategy not in STRATEGIES:  # before loading, so that the option is what is named
         raise InputError(Problem("--strategy", f"must be one of {', '.join(STRATEGIES)}, got {strategy!r}", key="strategy"))

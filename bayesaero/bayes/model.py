@@ -159,7 +159,7 @@ def hierarchy_basis(models: Sequence, parameter: str, vehicle, shared: np.ndarra
     m = len(models)
     A = [np.ones(m)]
     if parameter.startswith("Cma"):
-        dx = np.array([vehicle.cg_offset(mo) for mo in models])
+        dx = np.array([(mo.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / mo.diameter_m for mo in models])
         A.append(dx)
     if shared is not None:
         shared = np.asarray(shared, float).reshape(m, -1)

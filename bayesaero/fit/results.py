@@ -31,7 +31,7 @@ from ..campaign import Campaign, load_campaign
 from ..errors import InputError, Problem
 from ..names import INITIAL_STATE_NAMES
 from ..problem import x0_parameter
-from ..problem.estimates import ESTIMATES_FILE, SCHEMA, clean_json, read_estimates, write_estimates
+from ..problem.estimates import ESTIMATES_FILE, SCHEMA, clean_json, write_estimates
 from ..provenance import provenance
 from .derived import cna_from_cg_pairs, figure_data, stability_along
 from .uncertainty import Uncertainty
@@ -205,5 +205,4 @@ def fit_campaign(campaign_path_or_campaign: str | os.PathLike | Campaign, strate
     return fit, doc, solutions
 
 
-__all__ = ["ESTIMATES_FILE", "SCHEMA", "STRATEGIES", "fit_campaign", "multiple_document", "read_estimates",
-           "single_document", "write_estimates"]
+__all__ = ["STRATEGIES", "fit_campaign", "multiple_document", "single_document"]

@@ -21,7 +21,8 @@ from bayesaero.aero import split_parameter_name
 from bayesaero.campaign import Noise, load_campaign, write_campaign
 from bayesaero.dynamics import INITIAL_STATE_NAMES
 from bayesaero.errors import InputError
-from bayesaero.fit import MultipleFit, read_estimates
+from bayesaero.fit import MultipleFit
+from bayesaero.problem import read_estimates
 from bayesaero.pipeline import run_fit
 from bayesaero.simulate import simulate
 

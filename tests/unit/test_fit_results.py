@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bayesaero.errors import InputError
-from bayesaero.fit.results import read_estimates, write_estimates
+from bayesaero.problem import read_estimates, write_estimates
 
 X0 = ("V0", "alpha0", "beta0", "p0", "q0", "r0", "phi0", "theta0", "psi0")
 

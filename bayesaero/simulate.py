@@ -240,7 +240,7 @@ def load_plan(path: str | Path) -> Plan:
         problems.extend(probs)
         unknown = set(desc.parameter_names) - set(vehicle.aero.parameter_names)
         for name in sorted(unknown):
-            problems.add(doc.path, f"parameter not in the vehicle description {vehicle.name}", doc.line_of(f"coefficients"), name)
+            problems.add(doc.path, f"parameter not in the vehicle description {vehicle.name}", doc.line_of("coefficients"), name)
         if not probs and not unknown:
             truth = vehicle.aero.with_values(desc.values)
     atmosphere = parse_atmosphere(doc, data.get("atmosphere"), "atmosphere", problems)

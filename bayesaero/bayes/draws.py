@@ -19,7 +19,8 @@ import numpy as np
 import xarray as xr
 
 from ..dynamics import INITIAL_STATE_NAMES
-from .model import LAUNCH_DIRECTION_SD, CampaignModel, flight_path_angles, pooling_logp, pooling_scale_draws
+from ..problem import launch_direction_logp
+from .model import CampaignModel, pooling_logp, pooling_scale_draws
 from .priors import envelope_pressure
 
 
@@ -186,10 +187,8 @@ def log_prior_terms(campaign_model: CampaignModel, post: xr.Dataset) -> xr.Datas
     mu = np.array([p.mean for p in cm.x0_priors])
     sd = np.array([p.sd for p in cm.x0_priors])
     out["x0"] = (dims + ("trial",), _normal_logpdf(x0, mu, sd).sum(-1))
-    gam, chi = flight_path_angles([x0[..., j] for j in range(9)])
     gun = np.asarray(cm.launch_direction)
-    out["launch_direction"] = (dims + ("trial",), _normal_logpdf(gam, gun[:, 0], LAUNCH_DIRECTION_SD)
-                               + _normal_logpdf(chi, gun[:, 1], LAUNCH_DIRECTION_SD))
+    out["launch_direction"] = (dims + ("trial",), launch_direction_logp([x0[..., j] for j in range(9)], gun[:, 0], gun[:, 1]))
     for n, B in cm.hierarchy_basis.items():
         c = post[f"dev_{n}"].values @ B
         out[f"hierarchy_{n}"] = (dims, pooling_logp(c, cm.tau_scale[n], B.shape[1]))

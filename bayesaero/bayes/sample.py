@@ -34,6 +34,7 @@ import numpy as np
 import pymc as pm
 import xarray as xr
 
+from ..problem.estimates import ESTIMATES_FILE, write_estimates
 from ..tomlfile import write_atomic
 from .draws import (constant_data, envelope_pressures, log_prior_terms, observed_data, pointwise_loglik, prior_group,
                     with_pooling_scales)
@@ -289,7 +290,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_datatree(out / "posterior.nc", tree)
-        write_json(out / "estimates.json", est)
+        write_estimates(out / ESTIMATES_FILE, est)
         write_json(out / "diagnostics.json", diag)
         write_json(out / "posterior_identifiability.json", ident | {"provenance": prov})
     tree.attrs["_estimates"] = json.dumps(est, default=float)

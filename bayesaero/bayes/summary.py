@@ -20,7 +20,7 @@ from ..dynamics import INITIAL_STATE_NAMES
 from .model import CampaignModel
 
 if TYPE_CHECKING:
-    from .priors import Envelope
+    from .priors import EnvelopeGrid
 
 
 def hdi(x: np.ndarray, prob: float = 0.9) -> tuple[float, float]:
@@ -198,7 +198,7 @@ def convergence(diag: Mapping[str, Any], chains: int) -> tuple[bool, list[str], 
 
 
 def coefficient_bands(tree: xr.DataTree, aero: AeroDescription, *, mach: Sequence[float] | None = None,
-                      alpha_t: float = 0.0, envelope: Envelope | None = None,
+                      alpha_t: float = 0.0, envelope: EnvelopeGrid | None = None,
                       truth: AeroDescription | np.ndarray | None = None, coefficient: str = "Cmq") -> dict[str, Any]:
     """Quantiles of a coefficient over Mach from the posterior (and prior) draws of ``aero``.
 
@@ -214,7 +214,7 @@ def coefficient_bands(tree: xr.DataTree, aero: AeroDescription, *, mach: Sequenc
         Default: 60 points over the envelope's Mach range or 0.5 ... 3.
     alpha_t : float
         Total angle of attack of the curves, rad.
-    envelope : Envelope, optional
+    envelope : EnvelopeGrid, optional
         Its bounds at the grid points with the smallest alpha_t are returned as
         ``lower``/``upper`` curves over its Mach.
     truth : AeroDescription or vector, optional

@@ -9,7 +9,7 @@ time stamps (:func:`~bayesaero.campaign.faults.shift_radar_clock`).
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 

@@ -47,14 +47,16 @@ import numpy as np
 
 from ..aero import AeroDescription, CoefficientTable
 from ..campaign import Campaign
-from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4, TrialSolution
 from ..errors import InputError, Problem
+from ..names import INITIAL_STATE_NAMES
+from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, TrialData, trial_data, x0_parameter
 from ..stability import cma_at_cg
+from ..vehicle import Envelope
 from .first_guess import FirstGuess, first_guess, nominal_constants
 from .derived import residuals_of, trial_costs
-from .residuals import (EnvelopePenalty, LaunchDirection, Minimum, OutputError, TrialData, check_bounds, envelope_limits,
-                        fit_selected, flight_ranges, minimize, state_grid, trial_data)
+from .residuals import (EnvelopePenalty, Minimum, OutputError, check_bounds, fit_selected, flight_ranges, minimize,
+                        state_grid)
 from .uncertainty import DETERMINED, Uncertainty, coefficient_sd, with_held, x0_magnitudes
 
 #: Default bounds of the initial state about the start: keep proposals physical.
@@ -183,7 +185,8 @@ class SingleFit:
     rcond, max_relative_sd : float
         "Not determined" thresholds (:func:`~bayesaero.fit.uncertainty.cramer_rao`).
     launch_direction_sd_deg : float or None
-        sd of the stated line of fire (:class:`~bayesaero.fit.residuals.LaunchDirection`);
+        sd of the stated line of fire (:class:`~bayesaero.problem.launch.LaunchDirection`),
+        deg; default the posterior's :data:`~bayesaero.problem.launch.LAUNCH_DIRECTION_SD_DEG`.
         None: not used (then one attitude combination is usually not determined).
     restart_chi2 : float or None
         With known noise, a trial whose reduced chi-square ends above this is fitted again
@@ -209,7 +212,8 @@ class SingleFit:
                  x0: Mapping[str, Mapping[str, float]] | None = None, start: Mapping[str, Any] | None = None,
                  bounds: Mapping[str, tuple[float, float]] | None = None, envelope: bool = True, max_nfev: int = 200,
                  x_scale: str | np.ndarray = "magnitude", rcond: float = 1e-9, max_relative_sd: float = 1.0,
-                 launch_direction_sd_deg: float | None = 1.0, slopes: bool = True, restart_chi2: float | None = 2.0):
+                 launch_direction_sd_deg: float | None = LAUNCH_DIRECTION_SD_DEG, slopes: bool = True,
+                 restart_chi2: float | None = 2.0):
         self.coefficients = coefficients
         self.shape = shape
         self.slopes = slopes
@@ -243,8 +247,8 @@ class SingleFit:
             else:
                 for n in self.x0[tid]:
                     if n not in INITIAL_STATE_NAMES:
-                        problems.append(Problem("x0", f"unknown initial state; known: {', '.join(INITIAL_STATE_NAMES)}", key=f"{tid}.{n}"))
-        known = set(have) | set(INITIAL_STATE_NAMES) | {f"{t}.{n}" for t in campaign.trials for n in INITIAL_STATE_NAMES}
+                        problems.append(Problem("x0", f"unknown initial state; known: {', '.join(INITIAL_STATE_NAMES)}", key=x0_parameter(tid, n)))
+        known = set(have) | set(INITIAL_STATE_NAMES) | {x0_parameter(t, n) for t in campaign.trials for n in INITIAL_STATE_NAMES}
         for k in (self.bounds or {}):
             if k not in known:
                 problems.append(Problem("bounds", "unknown parameter: give a coefficient (CD, Cma, ...) or an initial "
@@ -257,7 +261,7 @@ class SingleFit:
     def fit(self, campaign: Campaign) -> "SingleFit":
         """Fit every trial; returns self."""
         coefs = self._check(campaign)
-        envelope = envelope_limits(campaign.vehicle) if self.envelope else {}
+        envelope = dict(campaign.vehicle.envelopes) if self.envelope else {}
         self.results_: dict[str, TrialFit] = {}
         for tid, trial in campaign.trials.items():
             result = self._fit_trial(trial, campaign.vehicle, coefs, envelope)
@@ -308,7 +312,7 @@ class SingleFit:
             aero = AeroDescription(tables)
         return aero.with_values(upd), start
 
-    def _fit_trial(self, trial, vehicle, coefs: list[str], envelope: Mapping[str, tuple[float, float]],
+    def _fit_trial(self, trial, vehicle, coefs: list[str], envelope: Mapping[str, Envelope],
                    nominal_moments: bool = False) -> TrialFit:
         tid = trial.id
         notes: list[str] = []
@@ -331,7 +335,7 @@ class SingleFit:
         stage1 = OutputError([data], aero, [], {tid: x0}, solver=self.solver, launch=launch)
         th = stage1.pack()
         lo, hi = resolve_bounds(stage1.parameter_names, th, self._x0_bounds(tid),
-                                {f"{tid}.{n}": v for n, v in x0_lo.items()})
+                                {x0_parameter(tid, n): v for n, v in x0_lo.items()})
         m1 = minimize(stage1, th, lo, hi, x_scales(x0_magnitudes(x0), self.x_scale), max_nfev=self.max_nfev)
         _, x0_map = stage1.unpack(m1.theta)
         x0 = x0_map[tid]
@@ -343,13 +347,13 @@ class SingleFit:
         mrange, at_max = flight_ranges(sols)
         mach = float(np.mean(sols[tid].states[:, 0])) / data.case.constants.a
         envelope_coefs = [c for c in envelope if c in coefs]
-        penalties = [EnvelopePenalty.on_grid(c, *envelope[c], mrange, at_max) for c in envelope_coefs]
+        penalties = [EnvelopePenalty.on_grid(envelope[c], mrange, at_max) for c in envelope_coefs]
         aero = self._clip_into_envelope(aero, penalties, notes)
         free = self._parameters(aero, coefs, mach)
         magnitude = self._magnitudes(aero, free, mrange, at_max)
-        magnitude.update(zip((f"{tid}.{n}" for n in INITIAL_STATE_NAMES), x0_magnitudes(x0)))
+        magnitude.update(zip((x0_parameter(tid, n) for n in INITIAL_STATE_NAMES), x0_magnitudes(x0)))
         user = self._coef_bounds(tid, aero, mach)
-        x0_defaults = {f"{tid}.{n}": v for n, v in x0_lo.items()}
+        x0_defaults = {x0_parameter(tid, n): v for n, v in x0_lo.items()}
 
         def make_problem(free_now, data_now, x0_now):
             return OutputError(data_now, aero, free_now, x0_now, solver=self.solver, launch=launch, penalties=penalties)
@@ -363,7 +367,7 @@ class SingleFit:
         values, x0_map = problem.unpack(m2.theta)
         x0 = x0_map[tid]
         fitted = aero.with_values(dict(zip(aero.parameter_names, values)))
-        unc = with_held(sel.uncertainty, held, list(free) + [f"{tid}.{n}" for n in INITIAL_STATE_NAMES],
+        unc = with_held(sel.uncertainty, held, list(free) + [x0_parameter(tid, n) for n in INITIAL_STATE_NAMES],
                         {n: 0.0 for n in free})
         # Fitted prediction with states, for costs, stability and figures.
         sol = problem.evaluate(m2.theta, sensitivities=False, state_time={tid: state_grid(data.case)}).solutions[tid]
@@ -411,15 +415,11 @@ class SingleFit:
     def _clip_into_envelope(self, aero: AeroDescription, penalties: Sequence[EnvelopePenalty], notes: list[str]) -> AeroDescription:
         """Move a start that lies outside an envelope onto its nearest edge (the penalty's wall is steep)."""
         for p in penalties:
-            c = p.values(aero, aero.vector)
-            shift = 0.0
-            if c.max() > p.upper:
-                shift = p.upper - c.max()
-            elif c.min() < p.lower:
-                shift = p.lower - c.min()
+            over, under = p.excess(p.values(aero, aero.vector))
+            shift = -over if over > 0 else (under if under > 0 else 0.0)
             if shift:
                 name = f"{p.coefficient}0"
-                notes.append(f"start of {p.coefficient} moved by {shift:.3g} into its envelope [{p.lower:g}, {p.upper:g}]")
+                notes.append(f"start of {p.coefficient} moved by {shift:.3g} into its envelope {p.envelope.describe()}")
                 aero = aero.with_values({name: aero.values[name] + shift})
         return aero
 
@@ -474,7 +474,7 @@ class SingleFit:
             out[c] = entry
         if "Cma" in out:
             model = trial.model
-            dx = (model.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / model.diameter_m
+            dx = vehicle.cg_offset(model)
             value = float(cma_at_cg(out["Cma"]["estimate"], out.get("CD", {}).get("estimate", 0.0),
                                     out.get("CLa", {}).get("estimate", 0.0), dx))
             g = np.zeros(len(names))

@@ -10,14 +10,14 @@ import numpy as np
 import xarray as xr
 
 from bayesaero.bayes.draws import envelope_pressures, per_trial_values
-from bayesaero.bayes.priors import Envelope
+from bayesaero.bayes.priors import EnvelopeGrid
 
 
 def _fake(draws_aero, dev=None):
     names = ("Cmq0", "Cmq1")
     m = np.array([1.0, 2.0, 3.0])
     design = np.stack([np.ones(3), m - 2.0], axis=1)  # Cmq(M) = Cmq0 + Cmq1 (M - 2)
-    env = Envelope("Cmq", m, np.zeros(3), design, np.full(3, -2.0), np.full(3, 2.0))
+    env = EnvelopeGrid("Cmq", m, np.zeros(3), design, np.full(3, -2.0), np.full(3, 2.0))
     hier = {"Cmq0": (0, 1)} if dev is not None else {}
     campaign_model = SimpleNamespace(parameter_names=names, trial_ids=("t1", "t2"), hierarchy=hier,
                                      envelopes=(env,), mass_property_names=("A", "B"))

@@ -93,16 +93,15 @@ def test_bayes_and_report_may_import_pymc(tree_copy: Path) -> None:
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def test_the_problem_layer_is_optional_and_below_the_analyses(tree_copy: Path) -> None:
-    """``bayesaero.problem`` may be absent (above) or present; present, it sits under fit."""
-    problem = tree_copy / "bayesaero" / "problem"
-    problem.mkdir()
-    (problem / "__init__.py").write_text("from .. import engine, predict, stability, vehicle\n")
+def test_the_problem_layer_sits_between_the_engine_and_the_analyses(tree_copy: Path) -> None:
+    """``bayesaero.problem`` may use the engine but not an analysis, and predict may use problem."""
+    init = tree_copy / "bayesaero" / "problem" / "__init__.py"
+    append(init, "from .. import engine, stability, vehicle")
     res = lint_imports(tree_copy)
     assert res.returncode == 0, res.stdout + res.stderr
-    append(problem / "__init__.py", "from .. import fit")
+    append(init, "from .. import fit")  # fit imports problem: also a cycle between siblings
     res = lint_imports(tree_copy)
-    assert broken_contracts(res.stdout) == {CONTRACTS["layers"]}, res.stdout
+    assert broken_contracts(res.stdout) == {CONTRACTS["layers"], CONTRACTS["acyclic"]}, res.stdout
     assert "bayesaero.problem is not allowed to import bayesaero.fit" in res.stdout
 
 

@@ -222,6 +222,17 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report.document import write_report
+
+    out = Path(args.out) if args.out else Path("report.html")
+    result = write_report(args.dirs, out, pdf=args.pdf)
+    for p in result["report"].problems:
+        print(f"warning: {p}", file=sys.stderr)
+    print(f"wrote {result['html']}" + "".join(f", {result[k]}" for k in ("csv", "pdf") if result[k]))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -328,6 +339,18 @@ def _output_options(p: argparse.ArgumentParser, what: str = "folder to write") -
     """--out and --force: results are never written over without being asked."""
     p.add_argument("--out", required=True, type=out_folder, help=what)
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
+
+
+def _report_parser(sub) -> None:
+    p = sub.add_parser("report", help="one self-contained report.html (and PDF) of results folders",
+                       description="Turn results folders of one campaign (fit, identifiability, sample, sensitivity; "
+                                   "or a folder holding them, such as the demo's) into one self-contained HTML page "
+                                   "with its figures embedded, the estimated coefficients as CSV beside it and, "
+                                   "with --pdf, a PDF printed by headless Chromium (docs/REPORT.md).")
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="results folders (and optionally the campaign folder)")
+    p.add_argument("--out", metavar="FILE", help="page to write (default report.html)")
+    p.add_argument("--pdf", action="store_true", help="also print FILE.pdf with headless Chromium (Debian package chromium)")
+    p.set_defaults(func=cmd_report)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -444,6 +467,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tune", type=positive_int, default=1000, help="tuning steps per chain (default 1000)")
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
     p.set_defaults(func=cmd_demo)
+    _report_parser(sub)
     return parser
 
 

@@ -7,7 +7,9 @@ true coefficients and initial states (``<out>/prediction``), drawn like thesis f
 identifiability of the aerodynamic weights (``<out>/identifiability``) and fitted by the
 multiple fit from automatic first guesses (``<out>/fit``: ``estimates.json``, residuals),
 then the Bayesian multiple fit started from it (``<out>/posterior``: ``bayesaero sample``'s
-files, 2 chains of ``draws`` after ``tune``, 100 posterior predictive flights).
+files, 2 chains of ``draws`` after ``tune``, 100 posterior predictive flights). It ends with
+the report of all of it (``bayesaero report <out>``: ``<out>/report.html`` and the CSV of
+the estimated coefficients beside it, :mod:`bayesaero.report.document`) and prints its path.
 ``<out>/provenance.json`` records the command, the package versions and the seed
 (:mod:`bayesaero.provenance`); so do the campaign, ``identifiability.json`` and
 ``estimates.json``.
@@ -71,8 +73,15 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
     write_text_atomic(out / "index.html", flight_index(summary["title"], summary, links=[
         ("Bayesian multiple fit: posterior report", "posterior/report.html"),
         ("least-squares multiple fit: estimates", "fit/estimates.json"),
-        ("identifiability", "identifiability/identifiability.json")]))
+        ("identifiability", "identifiability/identifiability.json"),
+        ("the whole report: campaign, flights, coefficients, identifiability, diagnostics", "report.html")]))
     yield (f"posterior {'converged' if diag['converged'] else 'NOT converged: ' + '; '.join(diag['problems'])} "
            f"(R-hat <= {diag['max_rhat']:.3f}, {100 * diag['divergence_fraction']:.2f} % divergent); "
            f"90 % intervals hold the truth for {sum(cover.values())} of {len(cover)} weights; CNa {cna} "
            f"-> {out / 'posterior'}")
+    from .report.document import write_report
+
+    written = write_report([out], out / "report.html")
+    problems = written["report"].problems
+    yield (f"report of every result ({len(written['report'].figures)} figures"
+           + (f", {len(problems)} not drawn: " + "; ".join(problems) if problems else "") + f"): {written['html']}")

@@ -7,17 +7,18 @@ files and says what it found, not the numbers of the benchmark (benchmarks/bayes
 
 import json
 
-from bayesaero.cli import main
 
-
-def test_demo_runs_every_stage(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--draws", "40", "--tune", "40"]) == 0
-    lines = capsys.readouterr().out.splitlines()
+def test_demo_runs_every_stage(demo_run):
+    """The demo (run once per session by the ``demo_run`` fixture of conftest.py, shared with the report tests)."""
+    out, lines = demo_run.out, demo_run.lines
+    assert demo_run.status == 0
     assert any(line.startswith("multiple fit converged") for line in lines)
-    last = lines[-1]
-    assert last.startswith("posterior ") and "90 % intervals hold the truth for" in last and "CNa" in last
-    for f in ("index.html", "campaign/provenance.json", "identifiability/identifiability.json", "fit/estimates.json",
+    post = next(line for line in lines if line.startswith("posterior "))
+    assert "90 % intervals hold the truth for" in post and "CNa" in post
+    # It ends with the report of everything and prints its path.
+    assert lines[-1].startswith("report of every result") and lines[-1].endswith(str(out / "report.html"))
+    assert "not drawn" not in lines[-1]
+    for f in ("index.html", "report.html", "report-coefficients.csv", "campaign/provenance.json", "identifiability/identifiability.json", "fit/estimates.json",
               "posterior/posterior.nc", "posterior/estimates.json", "posterior/diagnostics.json",
               "posterior/posterior_identifiability.json", "posterior/report.html"):
         assert (out / f).is_file(), f
@@ -28,5 +29,5 @@ def test_demo_runs_every_stage(tmp_path, capsys):
     assert est["start"].startswith("least-squares") and not (out / "posterior" / "fit").exists()
     assert list((out / "posterior" / "figures").glob("predictive_*.png"))
     index = (out / "index.html").read_text()
-    for href in ("posterior/report.html", "fit/estimates.json", "identifiability/identifiability.json"):
+    for href in ("posterior/report.html", "fit/estimates.json", "identifiability/identifiability.json", "report.html"):
         assert f'href="{href}"' in index and (out / href).is_file(), href

@@ -10,6 +10,8 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from ..document import (Block, ReportContext, ResultFolder, Section, TableBlock, bullets, figure,
                         report_section, text)
@@ -20,10 +22,11 @@ FLIGHT_SOURCES = ("fit", "sample")
 STATE_SAMPLES = 1500
 
 
-def _median_rate(t: np.ndarray) -> float | None:
+def _median_rate(t: np.ndarray) -> int | None:
+    """Sampling rate from the median time step, Hz (rounded: a rate is read, not computed with)."""
     dt = np.diff(np.asarray(t, float))
     dt = dt[dt > 0]
-    return float(1.0 / np.median(dt)) if dt.size else None
+    return int(round(1.0 / np.median(dt))) if dt.size else None
 
 
 def campaign_tables(campaign: Any) -> dict[str, list[list[Any]]]:
@@ -84,7 +87,8 @@ def campaign_section(ctx: ReportContext) -> list[Block]:
                                    f["message"] + (f" ({f['suggestion']})" if f.get("suggestion") else "")]
                                   for f in shown], "Data findings (bayesaero check; docs/FAULTS.md)"))
     n_info = len(findings) - len(shown)
-    blocks.append(text(f"Data findings: {len(shown)} warning or error{'s' if len(shown) != 1 else ''}"
+    blocks.append(text(f"Data findings: {len(shown) or 'no'} warning{'s' if len(shown) != 1 else ''} or error"
+                       f"{'s' if len(shown) != 1 else ''}"
                        f"{f', {n_info} informational' if n_info else ''}" + (f" ({summary})." if summary else ".")))
     notes = [n for f in ctx.of_kind("fit", "sample") for n in (f.json("estimates.json") or {}).get("notes") or []]
     if notes:
@@ -146,7 +150,6 @@ def flights_section(ctx: ReportContext) -> list[Section]:
     if ctx.campaign is None:
         return []
     from ..flight import flight_plot_data, plot_trial
-    from ..posterior import plot_predictive_bands
 
     src = _flight_source(ctx)
     post = next((f for f in ctx.of_kind("sample") if f.datatree is not None
@@ -174,12 +177,44 @@ def flights_section(ctx: ReportContext) -> list[Section]:
             def bands(tid=tid):
                 check = ctx.cached(("bands", post.path), lambda: predictive_bands(post))
                 return {"prob": check["prob"], "coverage": check["coverage"].get(tid), "bands": check["bands"][tid]}
-            blocks.append(figure(f"predictive-{tid}", f"Trial {tid}: 90 % posterior predictive band of the measured "
-                                 f"signals ({post.path.name}); the caption of each panel gives the share of "
-                                 "measurements inside the band.", bands,
-                                 lambda d, tid=tid: plot_predictive_bands(d["bands"], trial=tid, prob=d["prob"])))
+            blocks.append(figure(f"predictive-{tid}", f"Trial {tid}: posterior predictive check ({post.path.name}): "
+                                 "the 90 % predictive band and the measurements, both relative to the predictive "
+                                 "median (a band around the signal itself would be thinner than its line); each "
+                                 "panel's title gives the share of measurements inside the band.", bands,
+                                 lambda d, tid=tid: plot_predictive_residuals(d, trial=tid)))
         sections.append(Section(f"trial-{tid}", f"Trial {tid}", blocks))
     return sections
+
+
+def plot_predictive_residuals(data: dict[str, Any], *, trial: str = "") -> Figure:
+    """Predictive band and measurements minus the predictive median, one panel per channel.
+
+    ``data``: ``{"prob", "coverage": {channel: share}, "bands": {channel: {"time", "lower",
+    "median", "upper", "observed"}}}`` (one trial of ``predictive_check``). Axes are
+    labelled by channel; artists carry gids ``"band"``, ``"observed"``.
+    """
+    bands = data["bands"]
+    fig = Figure(figsize=(13.0, 5.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    channels = list(bands)
+    for k, ch in enumerate(channels):
+        ax = fig.add_subplot(2, (len(channels) + 1) // 2, k + 1)
+        ax.set_label(ch)
+        b = bands[ch]
+        t, med = np.asarray(b["time"], float), np.asarray(b["median"], float)
+        ax.fill_between(t, np.asarray(b["lower"]) - med, np.asarray(b["upper"]) - med, color="tab:blue", alpha=0.3,
+                        lw=0, gid="band", label=f"{data['prob']:.0%} predictive band")
+        ax.plot(t, np.asarray(b["observed"], float) - med, ".", ms=1.5, color="k", gid="observed", label="measured")
+        ax.axhline(0.0, color="0.4", lw=0.6)
+        cov = (data.get("coverage") or {}).get(ch)
+        ax.set_title(f"{ch}" + (f": {cov:.0%} of the measurements inside" if cov is not None else ""), fontsize=9)
+        ax.set_ylabel(f"{ch} − median" + (" (m/s)" if ch == "V" else ""))
+        ax.set_xlabel("time (s)")
+        ax.grid(True, alpha=0.3)
+        if k == 0:
+            ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"Trial {trial}: posterior predictive check")
+    return fig
 
 
 def flight_range(ctx: ReportContext) -> dict[str, float]:
@@ -211,5 +246,5 @@ def flight_range(ctx: ReportContext) -> dict[str, float]:
     return {"mach_min": min(mach), "mach_max": max(mach), "alpha_t_max_deg": max(max(alpha), 1.0)}
 
 
-__all__ = ["campaign_section", "campaign_tables", "estimate_values", "flight_range", "flights_section",
+__all__ = ["campaign_section", "campaign_tables", "data_findings", "plot_predictive_residuals", "estimate_values", "flight_range", "flights_section",
            "predicted_flights", "predictive_bands"]

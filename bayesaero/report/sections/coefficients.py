@@ -181,63 +181,111 @@ def _prior_curves(vehicle) -> dict[str, dict]:
     return load_prior_tables(prior_file(vehicle))
 
 
+def _limits(data: Mapping[str, Any], panel: str) -> tuple[float, float] | None:
+    """y range of what was estimated or is known on a panel (the prior band may be far wider)."""
+    vals = []
+    for s in data["sources"].values():
+        vals += [np.ravel(s["lower"][panel]), np.ravel(s["upper"][panel])]
+    for key in ("truth", "nominal"):
+        if key in data:
+            vals.append(np.ravel(data[key][panel]))
+    if panel == "vs_mach" and "single" in data:
+        vals.append(np.asarray(data["single"]["estimate"], float))
+    if panel == "vs_mach" and "cfd" in data:  # the prior curve's points over the flown Mach range
+        m = np.asarray(data["cfd"]["mach"], float)
+        inside = (m >= np.min(data["mach"])) & (m <= np.max(data["mach"]))
+        vals.append(np.asarray(data["cfd"]["value"], float)[inside])
+    v = np.concatenate(vals) if vals else np.zeros(0)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    pad = 0.15 * max(hi - lo, 1e-3 * max(abs(lo), abs(hi)), 1e-9)
+    return lo - pad, hi + pad
+
+
 def plot_coefficient(data: Mapping[str, Any]) -> Figure:
     """Two panels: the coefficient against Mach at the alpha_t levels, against alpha_t at the Mach levels.
 
-    Colours are the levels; posterior bands filled, fit bands dashed edges. Artists carry
-    gids ``"<panel>:<kind>:<level index>"`` (kind ``posterior``, ``fit``, ``prior``,
+    Colours are the levels (legend: the level values), line styles the sources (legend:
+    posterior median solid with its 90 % band filled, multiple fit dashed with its ±1σ
+    dotted, truth black dotted, vehicle file dash-dotted, prior 90 % grey). The y axis
+    spans the estimates, truth and tables; a wider prior band is cut. Artists carry gids
+    ``"<panel>:<kind>:<level index>"`` (kind ``posterior``, ``fit``, ``prior``,
     ``nominal``, ``truth``) and ``"cfd"``, ``"envelope"``, ``"single"``.
     """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     c = data["coefficient"]
-    fig = Figure(figsize=(13.0, 4.6), layout="constrained")
+    fig = Figure(figsize=(13.0, 4.8), layout="constrained")
     FigureCanvasAgg(fig)
     panels = (("vs_mach", data["mach"], data["alpha_t_deg"], "Mach number", "αt = {:g}°"),
               ("vs_alpha", data["alpha_grid_deg"], data["mach_levels"], "total angle of attack αt (deg)", "M = {:g}"))
+    kinds = {s["kind"] for s in data["sources"].values()}
     for k, (panel, x, levels, xlabel, fmt) in enumerate(panels):
         ax = fig.add_subplot(1, 2, k + 1)
         ax.set_label(panel)
+        handles = []
         if "prior" in data:
-            ax.fill_between(x, data["prior"]["lower"][panel][0], data["prior"]["upper"][panel][0], color="0.9",
-                            gid=f"{panel}:prior:0", label=f"prior 90 % ({fmt.format(levels[0])})")
+            ax.fill_between(x, data["prior"]["lower"][panel][0], data["prior"]["upper"][panel][0], color="0.88",
+                            lw=0, gid=f"{panel}:prior:0")
+            handles.append(Patch(color="0.88", label=f"prior 90 % ({fmt.format(levels[0])})"))
         for i, level in enumerate(levels):
             col = _LEVEL_COLORS[i % len(_LEVEL_COLORS)]
-            for label, s in data["sources"].items():
+            handles.append(Line2D([], [], color=col, lw=3, label=fmt.format(level)))
+            for s in data["sources"].values():
                 lo, ce, hi = s["lower"][panel][i], s["center"][panel][i], s["upper"][panel][i]
-                lab = f"{label}, {fmt.format(level)}"
                 if s["kind"] == "posterior":
                     ax.fill_between(x, lo, hi, color=col, alpha=0.25, lw=0, gid=f"{panel}:posterior:{i}")
-                    ax.plot(x, ce, color=col, lw=1.6, label=f"{lab} (median, {s['band']})")
+                    ax.plot(x, ce, color=col, lw=1.6)
                 else:
-                    ax.plot(x, ce, color=col, lw=1.2, ls="--", gid=f"{panel}:fit:{i}", label=f"{lab} ({s['band']})")
+                    ax.plot(x, ce, color=col, lw=1.2, ls="--", gid=f"{panel}:fit:{i}")
                     ax.plot(x, lo, color=col, lw=0.7, ls=":")
                     ax.plot(x, hi, color=col, lw=0.7, ls=":")
             if "truth" in data:
-                ax.plot(x, data["truth"][panel][i], color="k", lw=0.9, ls=(0, (1, 1)), gid=f"{panel}:truth:{i}",
-                        label="truth" if i == 0 else None)
+                ax.plot(x, data["truth"][panel][i], color="k", lw=0.9, ls=(0, (1, 1)), gid=f"{panel}:truth:{i}")
             if "nominal" in data:
                 ax.plot(x, data["nominal"][panel][i], color=col, lw=0.8, ls="-.", alpha=0.7,
-                        gid=f"{panel}:nominal:{i}", label="vehicle file (nominal)" if i == 0 else None)
+                        gid=f"{panel}:nominal:{i}")
+        if "posterior" in kinds:
+            handles.append(Line2D([], [], color="0.3", lw=1.6, label="posterior median, 90 % band"))
+        if "fit" in kinds:
+            handles.append(Line2D([], [], color="0.3", lw=1.2, ls="--", label="multiple fit, ±1σ (dotted)"))
+        if "truth" in data:
+            handles.append(Line2D([], [], color="k", lw=0.9, ls=(0, (1, 1)), label="truth"))
+        if "nominal" in data:
+            handles.append(Line2D([], [], color="0.3", lw=0.8, ls="-.", label="vehicle file"))
         if panel == "vs_mach":
-            for cv in [data["cfd"]] if "cfd" in data else []:
+            if "cfd" in data:
+                cv = data["cfd"]
                 ax.errorbar(cv["mach"], cv["value"], yerr=np.broadcast_to(np.asarray(cv["width"], float),
                                                                           np.shape(cv["mach"])),
                             fmt="s", ms=4, color="0.3", mfc="none", capsize=2, gid="cfd",
-                            label=f"prior curve (αt = {cv.get('alpha_t_deg', 0.0):g}°): {cv.get('source', '')}"[:70])
+                            label=f"prior curve, αt = {cv.get('alpha_t_deg', 0.0):g}° (±1σ)")
+                handles.append(ax.containers[-1])
             if "envelope" in data:
                 e = data["envelope"]
                 ax.plot(e["mach"], e["lower"], color="tab:red", lw=1.2, gid="envelope", label="envelope")
                 ax.plot(e["mach"], e["upper"], color="tab:red", lw=1.2, gid="envelope")
+                handles.append(ax.get_lines()[-2])
             if "single" in data:
-                s = data["single"]
-                sd = np.array([v if v is not None else np.nan for v in s["sd"]], float)
-                ax.errorbar(s["mach"], s["estimate"], yerr=np.nan_to_num(sd), fmt="o", ms=4, color="k", capsize=3,
+                sg = data["single"]
+                sd = np.array([v if v is not None else np.nan for v in sg["sd"]], float)
+                ax.errorbar(sg["mach"], sg["estimate"], yerr=np.nan_to_num(sd), fmt="o", ms=4, color="k", capsize=3,
                             gid="single", label="single fits (mean Mach, ±1σ)")
+                handles.append(ax.containers[-1])
             xs = [float(np.min(data["mach"])), float(np.max(data["mach"]))] + list(data.get("single", {}).get("mach", []))
             ax.set_xlim(min(xs), max(xs))
+        else:
+            ax.set_xlim(float(np.min(x)), float(np.max(x)))
+        lim = _limits(data, panel)
+        if lim is not None:
+            ax.set_ylim(*lim)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(f"{c} (per rad)" if c != "CD" else "CD")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=6.5, loc="best")
+        ax.legend(handles=handles, fontsize=7, loc="best", ncols=2)
         ax.set_title(f"{c} against {'Mach' if panel == 'vs_mach' else 'αt'}")
     return fig
 

@@ -152,7 +152,7 @@ def most_correlated(ident: Mapping[str, Any], n: int = 4) -> list[str]:
 
 def _arviz_figure(pc: Any) -> Any:
     """The matplotlib Figure of an arviz-plots PlotCollection."""
-    fig = pc.viz["chart"]
+    fig = pc.get_viz("figure")
     fig = fig.item() if hasattr(fig, "item") else fig
     return getattr(fig, "figure", fig)
 
@@ -175,22 +175,28 @@ def _standardized_tree(folder: ResultFolder, names: Sequence[str]) -> Any:
 def arviz_rank(folder: ResultFolder, names: Sequence[str]) -> Any:
     import arviz_plots as azp
 
+    cols = min(3, len(names))
+    rows = -(-len(names) // cols)
     return _arviz_figure(azp.plot_rank(folder.datatree, var_names=["aero"], coords={"parameter": list(names)},
-                                       backend="matplotlib"))
+                                       backend="matplotlib", col_wrap=cols,
+                                       figure_kwargs={"figsize": (4.2 * cols, 3.4 * rows)}))
 
 
 def arviz_forest(folder: ResultFolder, names: Sequence[str]) -> Any:
     import arviz_plots as azp
 
     return _arviz_figure(azp.plot_forest(_standardized_tree(folder, names), var_names=["aero"], combined=False,
-                                         backend="matplotlib"))
+                                         backend="matplotlib",
+                                         figure_kwargs={"figsize": (8.0, 1.2 + 0.32 * len(names))}))
 
 
 def arviz_pair(folder: ResultFolder, names: Sequence[str]) -> Any:
     import arviz_plots as azp
 
+    n = len(names)
     return _arviz_figure(azp.plot_pair(folder.datatree, var_names=["aero"], coords={"parameter": list(names)},
-                                       backend="matplotlib", marginal=True))
+                                       backend="matplotlib", marginal=True, marginal_kind="kde",
+                                       figure_kwargs={"figsize": (2.6 * n, 2.4 * n)}))
 
 
 def arviz_ppc(folder: ResultFolder, var_names: Sequence[str]) -> Any:

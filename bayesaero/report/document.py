@@ -140,13 +140,10 @@ def figure_png(fig: Any, dpi: float = DPI) -> bytes:
     """PNG bytes of a matplotlib Figure (closed afterwards when it belongs to pyplot)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    try:  # arviz-plots draws through pyplot: release its figure
+    if getattr(fig, "number", None) is not None:  # made by pyplot (arviz-plots): release it
         import matplotlib.pyplot as plt
 
-        if fig in map(plt.figure, plt.get_fignums()):
-            plt.close(fig)
-    except Exception:  # pragma: no cover - pyplot unavailable: the Agg figure is garbage-collected
-        pass
+        plt.close(fig)
     return buf.getvalue()
 
 
@@ -557,7 +554,8 @@ figcaption { font-size: 0.9em; color: #444; margin-top: 0.3em; }
 .failed { color: #a00; border: 1px solid #a00; padding: 0.5em; background: #fee; }
 .problems { border: 1px solid #c60; background: #fff4e5; padding: 0.5em 1em; }
 .small { font-size: 0.8em; color: #555; }
-@media print { body { max-width: none; margin: 0; } h2 { page-break-before: auto; } nav { display: none; }
+@media print { body { max-width: none; margin: 0; } h2, h3 { page-break-after: avoid; break-after: avoid; }
+               nav { display: none; }
                table, figure { page-break-inside: avoid; } }
 """
 

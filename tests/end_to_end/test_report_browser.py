@@ -72,4 +72,5 @@ def test_the_pdf_of_the_demo_report_has_non_blank_pages(demo_run, tmp_path):
     print(f"PDF of the demo report: {pdf}; {len(pages)} pages as PNG in {tmp_path}")
     assert len(pages) >= 5
     shares = [_non_blank(p) for p in pages]
-    assert min(shares) > 0.005, dict(zip((p.name for p in pages), shares))
+    # No blank page (the last may hold a few table rows only); most are figures and tables.
+    assert min(shares) > 5e-4 and float(np.median(shares)) > 0.02, dict(zip((p.name for p in pages), shares))

@@ -139,3 +139,40 @@ def test_most_correlated_and_worst_weights():
     assert most_correlated(ident, 3) == ["b", "d", "c"]
     diag = {"rhat": {"aero[a]": 1.01, "aero[b]": 1.2, "aero[c]": 1.05, "x0[case1,V0]": 2.0}}
     assert worst_weights(diag, ["a", "b", "c"], 2) == ["b", "c"]
+
+
+def test_report_command_line_refusals_exit_2_naming_the_folder(tmp_path, capsys):
+    from bayesaero.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["report", "--help"])
+    assert exc.value.code == 0 and "usage: bayesaero report" in capsys.readouterr().out
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["report", str(empty), "--out", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err
+    assert str(empty) in err and "holds no results" in err and "Traceback" not in err
+    (empty / "sensitivity.json").write_text("{}")
+    assert main(["report", str(empty), "--out", str(tmp_path)]) == 2
+    assert "--out must name a file" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "missing")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+
+
+def test_a_sensitivity_folder_alone(tmp_path):
+    """The layout of bayes.sweep.compare: shifts per variant in baseline sds, sd ratios, the sensitive weights."""
+    summary = {"baseline": "baseline", "parameters": ["CD0", "Cmq0"], "variants": ["baseline", "wide", "no_cfd"],
+               "shift_sd": {"wide": {"CD0": 0.1, "Cmq0": 0.4}, "no_cfd": {"CD0": -0.05, "Cmq0": 1.7}},
+               "sd_ratio": {"wide": {"CD0": 1.01, "Cmq0": 1.2}, "no_cfd": {"CD0": 1.0, "Cmq0": 1.9}},
+               "prior_sensitive": ["Cmq0"], "limits": {"shift_sd": 0.5, "sd_ratio": 1.5}, "method": "laplace",
+               "provenance": {"command": "bayesaero sensitivity camp --sweep s.toml --out sens", "seed": 3}}
+    (tmp_path / "sensitivity.json").write_text(json.dumps(summary))
+    report = doc.build_report([tmp_path])
+    fig = report.figures[f"sensitivity-{tmp_path.name}".lower().replace("_", "-") + "-shifts"]
+    assert fig.png is not None and fig.data["prior_sensitive"] == ["Cmq0"]
+    table = next(t for t in report.tables.values() if t.id.endswith("-table"))
+    assert table.headers == ["weight", "shift wide (sd)", "shift no_cfd (sd)", "sd ratio wide", "sd ratio no_cfd"]
+    assert table.rows[1] == ["Cmq0", 0.4, 1.7, 1.2, 1.9]
+    prov = report.tables["provenance"].rows
+    assert prov[0][1].startswith("bayesaero sensitivity") and prov[0][3] == 3
+    assert "Prior-sensitive weights" in doc.render_html(report) and "Cmq0." in doc.render_html(report)

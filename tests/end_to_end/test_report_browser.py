@@ -48,6 +48,7 @@ def test_every_figure_of_the_demo_report_loads_in_chromium(demo_run, tmp_path):
     text = page.read_text(encoding="utf-8")
     n_img = text.count("<img ")
     assert n_img >= 20, "the demo's report has the flight, coefficient, identifiability and posterior figures"
+    assert 'class="figure-failed"' not in text, "every figure of the demo's report was drawn"
     probe = tmp_path / "report-probe.html"
     probe.write_text(text.replace("</body>", _PROBE + "</body>"), encoding="utf-8")
     proc = run_chromium("--virtual-time-budget=20000", "--dump-dom", probe.as_uri())

@@ -86,7 +86,7 @@ def test_report_of_a_fit_alone(demo_run, campaign, tmp_path):
     assert "fit" in cna and cna["fit"]["fit"]["estimate"].size and cna["posterior"] == {}
 
     # The table a customer copies, and the CSV beside the page with the same numbers.
-    rows = list(csv.DictReader(res["csv"].open()))
+    rows = list(csv.DictReader(res["csv"].read_text().splitlines()))
     assert res["csv"] == csv_path(tmp_path / "fit.html") and [r["weight"] for r in rows] == names
     for r in rows:
         p = est["parameters"].get(r["weight"])
@@ -118,7 +118,7 @@ def test_report_of_a_posterior_alone_through_the_command_line(demo_run, tmp_path
     assert not any(h.startswith("Least-squares fit") for h in headings)
     diag = json.loads((out / "posterior" / "diagnostics.json").read_text())
     assert f"{diag['divergences']} divergent transitions" in page
-    header = next(csv.reader(csv_path(html_path).open()))
+    header = next(csv.reader(csv_path(html_path).read_text().splitlines()))
     assert "posterior: mean" in header and "posterior: 90 % high" in header and not any("fit:" in h for h in header)
 
 

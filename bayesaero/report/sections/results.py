@@ -77,7 +77,7 @@ def fit_section(folder: ResultFolder, ctx: ReportContext) -> list[Block]:
     est = folder.json("estimates.json")
     blocks: list[Block] = [text(
         f"{est.get('strategy')} fit {'converged' if est.get('converged') else 'NOT converged'}"
-        f"{': ' + str(est['message']) if est.get('message') else ''}; iterations {est.get('iterations')}"
+        f"{' (' + str(est['message']).rstrip('.') + ')' if est.get('message') else ''}; iterations {est.get('iterations')}"
         + (f", function evaluations {est['nfev']}" if est.get("nfev") is not None else "")
         + (f", reduced χ² {est['reduced_chi2']:.3g}" if isinstance(est.get("reduced_chi2"), float) else "")
         + (f", collinearity index of the fitted weights {est['collinearity_index']:.3g}"
@@ -150,8 +150,20 @@ def most_correlated(ident: Mapping[str, Any], n: int = 4) -> list[str]:
     return out
 
 
-def _arviz_figure(pc: Any) -> Any:
-    """The matplotlib Figure of an arviz-plots PlotCollection."""
+def _arviz(plot: str, *args: Any, **kwargs: Any) -> Any:
+    """The matplotlib Figure of ``arviz_plots.<plot>(*args, backend="matplotlib", **kwargs)``.
+
+    arviz-plots' own deprecation notices (xarray's renamed methods it still calls) are
+    silenced here: they are not ours to fix and would fail a run with warnings as errors.
+    """
+    import warnings
+
+    import arviz_plots as azp
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        pc = getattr(azp, plot)(*args, backend="matplotlib", **kwargs)
     fig = pc.get_viz("figure")
     fig = fig.item() if hasattr(fig, "item") else fig
     return getattr(fig, "figure", fig)
@@ -173,36 +185,25 @@ def _standardized_tree(folder: ResultFolder, names: Sequence[str]) -> Any:
 
 
 def arviz_rank(folder: ResultFolder, names: Sequence[str]) -> Any:
-    import arviz_plots as azp
-
     cols = min(3, len(names))
     rows = -(-len(names) // cols)
-    return _arviz_figure(azp.plot_rank(folder.datatree, var_names=["aero"], coords={"parameter": list(names)},
-                                       backend="matplotlib", col_wrap=cols,
-                                       figure_kwargs={"figsize": (4.2 * cols, 3.4 * rows)}))
+    return _arviz("plot_rank", folder.datatree, var_names=["aero"], coords={"parameter": list(names)},
+                  col_wrap=cols, figure_kwargs={"figsize": (4.2 * cols, 3.4 * rows)})
 
 
 def arviz_forest(folder: ResultFolder, names: Sequence[str]) -> Any:
-    import arviz_plots as azp
-
-    return _arviz_figure(azp.plot_forest(_standardized_tree(folder, names), var_names=["aero"], combined=False,
-                                         backend="matplotlib",
-                                         figure_kwargs={"figsize": (8.0, 1.2 + 0.32 * len(names))}))
+    return _arviz("plot_forest", _standardized_tree(folder, names), var_names=["aero"], combined=False,
+                  figure_kwargs={"figsize": (8.0, 1.2 + 0.32 * len(names))})
 
 
 def arviz_pair(folder: ResultFolder, names: Sequence[str]) -> Any:
-    import arviz_plots as azp
-
     n = len(names)
-    return _arviz_figure(azp.plot_pair(folder.datatree, var_names=["aero"], coords={"parameter": list(names)},
-                                       backend="matplotlib", marginal=True, marginal_kind="kde",
-                                       figure_kwargs={"figsize": (2.6 * n, 2.4 * n)}))
+    return _arviz("plot_pair", folder.datatree, var_names=["aero"], coords={"parameter": list(names)},
+                  marginal=True, marginal_kind="kde", figure_kwargs={"figsize": (2.6 * n, 2.4 * n)})
 
 
 def arviz_ppc(folder: ResultFolder, var_names: Sequence[str]) -> Any:
-    import arviz_plots as azp
-
-    return _arviz_figure(azp.plot_ppc_dist(folder.datatree, var_names=list(var_names), backend="matplotlib"))
+    return _arviz("plot_ppc_dist", folder.datatree, var_names=list(var_names))
 
 
 @folder_section("sample", title="Posterior", files=("posterior.nc", "diagnostics.json", "estimates.json"), order=70)

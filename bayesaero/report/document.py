@@ -215,7 +215,11 @@ class ResultFolder:
             return None
         import xarray as xr
 
-        return xr.open_datatree(self.path / "posterior.nc")
+        tree = xr.open_datatree(self.path / "posterior.nc")
+        try:  # read once into memory: no file left open behind the report
+            return tree.load()
+        finally:
+            tree.close()
 
     @property
     def provenance(self) -> dict:

@@ -235,10 +235,11 @@ def cmd_design(args: argparse.Namespace) -> int:
                 "criterion": args.criterion, "draws": args.draws, "prior_sd": args.prior_sd}
     command = _command(args)
     doc = _resumable(args, "design", settings, None, "design.json", "scored trials and candidates",
-                     lambda: run_design_job(campaign, args.candidates, Path(args.out), fit=args.fit, posterior=args.posterior,
-                                        parameters=_names(args.parameters), targets=args.targets, n=args.n,
-                                        criterion=args.criterion, draws=args.draws, prior_sd=args.prior_sd,
-                                        scheduler=args.scheduler, workers=args.workers, command=command))
+                     lambda: run_design_job(campaign, args.candidates, Path(args.out), fit=args.fit,
+                                            posterior=args.posterior, parameters=_names(args.parameters),
+                                            targets=args.targets, n=args.n, criterion=args.criterion,
+                                            draws=args.draws, prior_sd=args.prior_sd, scheduler=args.scheduler,
+                                            workers=args.workers, command=command))
     for s in doc["selection"]:
         extra = ", ".join(f"{t} sd x{v['ratio']:.2f}" for t, v in s["targets"].items())
         print(f"{s['step']}. {s['id']}: +{s['information_gain_nats']:.2f} nats" + (f"; {extra}" if extra else ""))
@@ -246,6 +247,17 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(f"not scored: {cid}: {reason}", file=sys.stderr)
     print(f"least costly existing trial to drop: {doc['existing']['least_cost_drop']}")
     print(f"wrote {Path(args.out) / 'design.json'} and {Path(args.out) / 'report.html'}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report.document import write_report
+
+    out = Path(args.out) if args.out else Path("report.html")
+    result = write_report(args.dirs, out, pdf=args.pdf)
+    for p in result["report"].problems:
+        print(f"warning: {p}", file=sys.stderr)
+    print(f"wrote {result['html']}" + "".join(f", {result[k]}" for k in ("csv", "pdf") if result[k]))
     return 0
 
 
@@ -399,6 +411,18 @@ def _design_parser(sub) -> None:
     p.set_defaults(func=cmd_design)
 
 
+def _report_parser(sub) -> None:
+    p = sub.add_parser("report", help="one self-contained report.html (and PDF) of results folders",
+                       description="Turn results folders of one campaign (fit, identifiability, sample, sensitivity; "
+                                   "or a folder holding them, such as the demo's) into one self-contained HTML page "
+                                   "with its figures embedded, the estimated coefficients as CSV beside it and, "
+                                   "with --pdf, a PDF printed by headless Chromium (docs/REPORT.md).")
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="results folders (and optionally the campaign folder)")
+    p.add_argument("--out", metavar="FILE", help="page to write (default report.html)")
+    p.add_argument("--pdf", action="store_true", help="also print FILE.pdf with headless Chromium (Debian package chromium)")
+    p.set_defaults(func=cmd_report)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bayesaero",
@@ -520,6 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tune", type=positive_int, default=1000, help="tuning steps per chain (default 1000)")
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
     p.set_defaults(func=cmd_demo)
+    _report_parser(sub)
     return parser
 
 

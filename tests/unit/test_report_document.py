@@ -10,6 +10,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from bayesaero.errors import InputError
+from bayesaero.report import blocks
 from bayesaero.report import document as doc
 from bayesaero.report.sections.coefficients import fit_covariance
 from bayesaero.report.sections.results import most_correlated, worst_weights
@@ -36,7 +37,7 @@ class _Refs(HTMLParser):
 @pytest.fixture
 def calibration_kind(monkeypatch):
     """A kind of results folder that does not exist yet, registered the way a new one is: one function."""
-    monkeypatch.setattr(doc, "_KINDS", dict(doc.folder_kinds()))
+    monkeypatch.setattr(blocks, "_KINDS", dict(doc.folder_kinds()))
 
     @doc.folder_section("calibration", title="Calibration", files=("calibration.json",), order=65)
     def calibration(folder, ctx):
@@ -80,7 +81,7 @@ def test_the_page_references_nothing_outside_itself(tmp_path, calibration_kind):
 
 
 def test_a_section_that_crashes_is_shown_and_the_others_remain(tmp_path, monkeypatch):
-    monkeypatch.setattr(doc, "_KINDS", dict(doc.folder_kinds()))
+    monkeypatch.setattr(blocks, "_KINDS", dict(doc.folder_kinds()))
 
     @doc.folder_section("design", title="Design", files=("design.json",), order=66)
     def design(folder, ctx):

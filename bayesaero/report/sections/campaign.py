@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..document import (Block, ReportContext, ResultFolder, Section, TableBlock, bullets, figure,
+from ..blocks import (Block, ReportContext, ResultFolder, Section, TableBlock, bullets, figure,
                         report_section, text)
 
 #: Estimate folders whose flights are drawn, in order of preference for the figure per trial.

@@ -19,7 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ...aero import TERM_DESCRIPTIONS, split_parameter_name
-from ..document import (ESTIMATES_TABLE, Block, ReportContext, ResultFolder, TableBlock, figure, report_section,
+from ..blocks import (ESTIMATES_TABLE, Block, ReportContext, ResultFolder, TableBlock, figure, report_section,
                         text)
 from .campaign import estimate_values, flight_range
 

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..document import (Block, ReportContext, ResultFolder, Section, TableBlock, bullets, figure, folder_section,
+from ..blocks import (Block, ReportContext, ResultFolder, Section, TableBlock, bullets, figure, folder_section,
                         report_section, text)
 
 
@@ -335,7 +335,7 @@ def provenance_section(ctx: ReportContext) -> list[Block]:
     rows = []
     sources: list[tuple[str, Mapping[str, Any]]] = []
     if ctx.campaign_path is not None:
-        from ..document import read_json
+        from ..blocks import read_json
 
         p = ctx.campaign_path / "provenance.json"
         sources.append((f"{ctx.campaign_path.name} (campaign)", read_json(p) if p.is_file() else {}))

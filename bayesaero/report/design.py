@@ -58,11 +58,22 @@ def plot_coverage(doc: Mapping[str, Any]) -> Figure:
     return fig
 
 
-def design_section(doc: Mapping[str, Any]) -> str:
-    """HTML of the design's tables: chosen shots, ranking, existing trials."""
-    targets = [t["name"] for t in doc["targets"]]
+def design_summary(doc: Mapping[str, Any]) -> str:
+    """One paragraph: where the estimate comes from, the ranking criterion, the weights (plain text)."""
     crit = {"D": "information gain (D-optimal)", "A": "remaining summed variance (A-optimal)",
             "targets": "mean sd shrinkage of the targets"}[doc["criterion"]]
+    return (f"Current estimate: {doc['estimate']}; {doc['n_draws']} draw(s). Ranked by {crit}. Estimated weights: "
+            f"{', '.join(doc['weights'])}. Ratios are predicted sd (or summed variance) after the shot over before "
+            f"it; tumbles / leaves envelope: fraction of the draws. Least costly existing trial to drop: "
+            f"{doc['existing']['least_cost_drop']}.")
+
+
+def design_tables(doc: Mapping[str, Any]) -> list[tuple[str, str, list[str], list[list[Any]]]]:
+    """The design's tables as ``(id, title, headers, rows)``: chosen shots, ranking, failures, existing trials, targets.
+
+    Shared by this page and the ``design`` section of ``bayesaero report``.
+    """
+    targets = [t["name"] for t in doc["targets"]]
 
     def row(r: Mapping[str, Any], first: str) -> list:
         cells = [r[first], r["id"], r["information_gain_nats"], r["a_ratio"]]
@@ -70,27 +81,32 @@ def design_section(doc: Mapping[str, Any]) -> str:
         return cells + [r.get("tumble_fraction"), r.get("envelope_fraction")]
 
     head = ["information gain (nats)", "A ratio", *[f"sd ratio {t}" for t in targets], "tumbles", "leaves envelope"]
-    parts = [f"<p>Current estimate: {html.escape(str(doc['estimate']))}; {doc['n_draws']} draw(s). Ranked by "
-             f"{html.escape(crit)}. Estimated weights: {html.escape(', '.join(doc['weights']))}. Ratios are predicted "
-             "sd (or summed variance) after the shot over before it; tumbles / leaves envelope: fraction of the draws.</p>",
-             "<h2>Chosen shots (greedy, each given the ones before)</h2>",
-             table(["step", "candidate", *head], (row(s, "step") for s in doc["selection"])),
-             f'<figure><img src="{FIGURE}" alt="Mach and alpha_t coverage"><figcaption>(Mach, alpha_t) of the existing '
-             "trials and of the chosen shots</figcaption></figure>",
-             "<h2>All candidates, added alone to the campaign</h2>",
-             table(["rank", "candidate", *head], (row(r, "rank") for r in doc["ranking"]))]
-    if doc.get("failed"):
-        parts += ["<p>Candidates that could not be scored:</p>",
-                  table(["candidate", "reason"], doc["failed"].items())]
     ex = doc["existing"]
-    parts += ["<h2>Existing trials: what each adds to the others</h2>",
-              f"<p>Least costly to drop: <b>{html.escape(str(ex['least_cost_drop']))}</b>.</p>",
-              table(["trial", "cost rank", "information (nats)", *[f"sd ratio {t}" for t in targets]],
-                    ([tid, c["cost_rank"], c["information_gain_nats"], *[c["targets"][t]["ratio"] for t in targets]]
-                     for tid, c in ex["contributions"].items()))]
+    out = [("selection", "Chosen shots (greedy, each given the ones before)", ["step", "candidate", *head],
+            [row(s, "step") for s in doc["selection"]]),
+           ("ranking", "All candidates, added alone to the campaign", ["rank", "candidate", *head],
+            [row(r, "rank") for r in doc["ranking"]])]
+    if doc.get("failed"):
+        out.append(("failed", "Candidates that could not be scored", ["candidate", "reason"],
+                    [list(kv) for kv in doc["failed"].items()]))
+    out.append(("existing", "Existing trials: what each adds to the others",
+                ["trial", "cost rank", "information (nats)", *[f"sd ratio {t}" for t in targets]],
+                [[tid, c["cost_rank"], c["information_gain_nats"], *[c["targets"][t]["ratio"] for t in targets]]
+                 for tid, c in ex["contributions"].items()]))
     if targets:
-        parts.append(table(["target", "description", "sd now"],
-                           ((t["name"], t["description"], ex["target_sd"][t["name"]]) for t in doc["targets"])))
+        out.append(("targets", "Targets", ["target", "description", "sd now"],
+                    [[t["name"], t["description"], ex["target_sd"][t["name"]]] for t in doc["targets"]]))
+    return out
+
+
+def design_section(doc: Mapping[str, Any]) -> str:
+    """HTML of the design's tables: chosen shots, ranking, existing trials."""
+    parts = [f"<p>{html.escape(design_summary(doc))}</p>"]
+    for tid, title, headers, rows in design_tables(doc):
+        parts += [f"<h2>{html.escape(title)}</h2>", table(headers, rows)]
+        if tid == "selection":
+            parts.append(f'<figure><img src="{FIGURE}" alt="Mach and alpha_t coverage"><figcaption>(Mach, alpha_t) '
+                         "of the existing trials and of the chosen shots</figcaption></figure>")
     return "\n".join(parts)
 
 

@@ -229,6 +229,18 @@ def test_posterior_draws_are_read_and_scores_averaged_over_them(tmp_path, short_
     assert doc["n_draws"] == 3 and doc["weights"] == free and doc["estimate"].startswith("posterior")
     assert [r["tumble_fraction"] for r in doc["ranking"]] == [0.0, 0.0]
     assert doc["ranking"][0]["targets"]["Cma1"]["ratio"] < doc["ranking"][1]["targets"]["Cma1"]["ratio"] < 1.0
+
+    # The design folder has its section in `bayesaero report`: the same tables and the coverage plot.
+    from bayesaero.report.document import build_report
+
+    report = build_report([tmp_path / "out"])
+    tables = {k.rsplit("-", 1)[-1]: t for k, t in report.tables.items() if k.rsplit("-", 1)[-1] in
+              ("selection", "ranking", "existing")}
+    assert [r[1] for r in tables["ranking"].rows] == [r["id"] for r in doc["ranking"]]
+    assert [r[1] for r in tables["selection"].rows] == [s["id"] for s in doc["selection"]]
+    assert [r[0] for r in tables["existing"].rows] == list(doc["existing"]["contributions"])
+    coverage = next(f for k, f in report.figures.items() if k.endswith("-coverage"))
+    assert coverage.error is None and coverage.data is not None
     with pytest.raises(InputError, match="posterior.nc: file is missing"):
         estimate_from_posterior(short_campaign, tmp_path, draws=3)
 

@@ -323,6 +323,20 @@ def sensitivity_section(folder: ResultFolder, ctx: ReportContext) -> list[Block]
     return blocks
 
 
+@folder_section("design", title="Next shots (experiment design)", files=("design.json",), order=85)
+def design_folder_section(folder: ResultFolder, ctx: ReportContext) -> list[Block]:
+    """The chosen shots, the ranking of every candidate, the existing trials' contributions, the coverage plot."""
+    from ..design import design_summary, design_tables, plot_coverage
+
+    d = folder.json("design.json")
+    blocks: list[Block] = [text(design_summary(d))]
+    blocks.append(figure(f"{folder.id}-coverage", "(Mach, alpha_t) along the existing trials and the chosen shots.",
+                         lambda: d, plot_coverage))
+    blocks += [TableBlock(f"{folder.id}-{tid}", headers, rows, title)
+               for tid, title, headers, rows in design_tables(d)]
+    return blocks
+
+
 # ----------------------------------------------------------------------------- provenance
 
 PROVENANCE_KEYS = ("command", "bayesaero", "seed", "created", "python", "numpy", "scipy", "numba", "pymc",

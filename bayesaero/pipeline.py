@@ -8,6 +8,7 @@ its result to the matching figures.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -210,6 +211,21 @@ def close_run(out_dir: str | os.PathLike) -> None:
 
 
 # ------------------------------------------------------------------ sampling job
+def _figure_failed(diag: dict, name: str, exc: BaseException) -> None:
+    """Note a figure that could not be drawn (the results are written already; the run goes on)."""
+    diag.setdefault("warnings", []).append(f"figure {name} not drawn: {type(exc).__name__}: {exc}")
+    print(f"warning: figure {name} not drawn: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+
+def _figure_data(diag: dict, name: str, compute):
+    """``compute()``, or None (noted in ``diag``) when it fails: a figure never ends a finished run."""
+    try:
+        return compute()
+    except Exception as exc:  # noqa: BLE001 - any failure of a figure is reported, none is fatal
+        _figure_failed(diag, name, exc)
+        return None
+
+
 def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLike, *, draws: int = 1000,
                tune: int = 1000, chains: int = 2, seed: int = 0, sampler: str = "nutpie",
                init: str | os.PathLike | None = None, predictive: int = 0, cores: int | None = None,
@@ -274,10 +290,14 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
         check = None
         if "posterior_predictive" in tree.children:
             check = predictive_check(tree["posterior_predictive"].to_dataset(), tree["observed_data"].to_dataset())
-        truth = campaign.truth.vector if getattr(campaign, "truth", None) is not None else None
         aero = campaign.vehicle.aero
-        bands = coefficient_bands(tree, aero, envelope=envs.get("Cmq"), truth=truth) if "Cmq" in aero.tables else None
-        figs = write_posterior_figures(ident, out / "figures", cmq_bands=bands, predictive=check)
+        bands = None
+        if "Cmq" in aero.tables:
+            bands = _figure_data(diag, "Cmq band", lambda: coefficient_bands(
+                tree, aero, envelope=envs.get("Cmq"), truth=getattr(campaign, "truth", None)))
+        figs = write_posterior_figures(ident, out / "figures", cmq_bands=bands, predictive=check,
+                                       on_error=lambda name, exc: _figure_failed(diag, name, exc))
+        write_json(out / "diagnostics.json", diag)
         from .report.html import posterior_index
         from .tomlfile import write_text_atomic
 

@@ -243,8 +243,16 @@ def coefficient_bands(tree: xr.DataTree, aero: AeroDescription, *, mach: Sequenc
     if "prior" in tree.children:
         qp = quantiles("prior")
         out["prior_q05"], out["prior_q95"] = qp[0], qp[4]
-    if truth is not None:
-        tv = np.asarray(getattr(truth, "vector", truth), float)
+    if isinstance(truth, AeroDescription):
+        # The truth on its own terms: a campaign's truth.toml may list fewer terms (or
+        # another mach_ref) than the vehicle's tables, so it is evaluated, never laid
+        # over the vehicle's parameter vector.
+        out["truth"] = truth.design(coefficient, mach, alpha_t) @ truth.vector
+    elif truth is not None:
+        tv = np.asarray(truth, float)
+        if tv.shape != (G.shape[1],):
+            raise ValueError(f"truth vector has {tv.size} weights, the description {G.shape[1]}: "
+                             "pass the truth as an AeroDescription")
         out["truth"] = G @ tv
     if envelope is not None:
         sel = np.isclose(envelope.alpha_t, np.min(envelope.alpha_t))

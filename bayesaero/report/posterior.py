@@ -23,7 +23,7 @@ Artists carry gids for tests: ``"correlation"``, ``"contraction-bars"``,
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -141,7 +141,8 @@ def plot_predictive_bands(bands: Mapping[str, Mapping[str, Any]], *, trial: str 
 
 def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *,
                             cmq_bands: Mapping[str, Any] | None = None,
-                            predictive: Mapping[str, Any] | None = None, dpi: float = 120.0) -> list[Path]:
+                            predictive: Mapping[str, Any] | None = None, dpi: float = 120.0,
+                            on_error: Callable[[str, BaseException], None] | None = None) -> list[Path]:
     """Correlation heat map, contraction bars, Cmq bands and predictive bands as PNGs in ``out_dir``.
 
     Parameters
@@ -153,19 +154,35 @@ def write_posterior_figures(ident: Mapping[str, Any], out_dir: str | Path, *,
     predictive : mapping, optional
         :func:`bayesaero.bayes.predictive.predictive_check`: one
         ``predictive_<trial>.png`` per trial.
+    on_error : callable, optional
+        ``on_error(file_name, exception)`` for a figure that cannot be drawn or written:
+        it is skipped and the others are still drawn. Without it the exception is raised.
+
+    Returns
+    -------
+    list of Path
+        The figures written.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figs = {"posterior_correlation.png": plot_posterior_correlation(ident["correlation"], ident["names"]),
-            "posterior_contraction.png": plot_contraction(ident["contraction"])}
+    draw: dict[str, Callable[[], Figure]] = {
+        "posterior_correlation.png": lambda: plot_posterior_correlation(ident["correlation"], ident["names"]),
+        "posterior_contraction.png": lambda: plot_contraction(ident["contraction"])}
     if cmq_bands is not None:
-        figs["cmq_posterior.png"] = plot_cmq_bands(cmq_bands)
+        draw["cmq_posterior.png"] = lambda: plot_cmq_bands(cmq_bands)
     for trial, bands in (predictive or {}).get("bands", {}).items():
-        figs[f"predictive_{trial}.png"] = plot_predictive_bands(bands, trial=trial, prob=predictive.get("prob", 0.9))
+        draw[f"predictive_{trial}.png"] = (lambda b=bands, t=trial: plot_predictive_bands(
+            b, trial=t, prob=predictive.get("prob", 0.9)))
     paths = []
-    for name, fig in figs.items():
+    for name, make in draw.items():
         p = out / name
-        save_figure_atomic(fig, p, dpi)
+        try:
+            save_figure_atomic(make(), p, dpi)
+        except Exception as exc:  # noqa: BLE001 - a figure never ends a run whose results are written
+            if on_error is None:
+                raise
+            on_error(name, exc)
+            continue
         paths.append(p)
     return paths
 

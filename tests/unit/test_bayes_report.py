@@ -106,3 +106,33 @@ def test_hierarchy_basis_zero_sum_and_orthogonal_to_cg():
     np.testing.assert_allclose(B[:, 0] @ mach[:, 0], 0.0, atol=1e-12)
     np.testing.assert_allclose(B.sum(axis=0), 0.0, atol=1e-12)
     assert hierarchy_basis(models, "Cma0", veh, mach).shape == (3, 0)
+
+
+def test_cmq_band_truth_may_list_fewer_terms_than_the_vehicle(probe):
+    """A campaign's truth.toml may give fewer terms than the vehicle (DATA_FORMAT.md: a term left
+    out is zero); the truth curve is its own table evaluated, never a vector laid over the vehicle's."""
+    from dataclasses import replace
+
+    from bayesaero.aero import AeroDescription
+
+    aero = probe.aero
+    cmq = aero.tables["Cmq"]
+    short = dict(list(cmq.weights.items())[:2])  # e.g. only Cmq0, Cmq1
+    truth = AeroDescription({"Cmq": replace(cmq, weights=short)})
+    assert len(truth.parameter_names) < len(aero.parameter_names)
+    m = np.linspace(0.8, 3.0, 7)
+    data = coefficient_bands(_tree(aero, np.random.default_rng(1)), aero, mach=m, truth=truth)
+    np.testing.assert_allclose(data["truth"], truth.evaluate("Cmq", m, np.zeros_like(m)))
+    with pytest.raises(ValueError, match="pass the truth as an AeroDescription"):
+        coefficient_bands(_tree(aero, np.random.default_rng(1)), aero, mach=m, truth=truth.vector)
+
+
+def test_a_figure_that_fails_is_reported_and_the_others_are_written(tmp_path):
+    ident = {"correlation": np.eye(2).tolist(), "names": ["CD0", "Cma0"], "contraction": {"CD0": 0.9, "Cma0": 0.5}}
+    bad_bands = {"mach": np.linspace(1, 2, 3)}  # no quantiles: plot_cmq_bands cannot draw it
+    failed = []
+    paths = write_posterior_figures(ident, tmp_path, cmq_bands=bad_bands, on_error=lambda n, e: failed.append(n))
+    assert [p.name for p in paths] == ["posterior_correlation.png", "posterior_contraction.png"]
+    assert failed == ["cmq_posterior.png"] and not (tmp_path / "cmq_posterior.png").exists()
+    with pytest.raises(KeyError):
+        write_posterior_figures(ident, tmp_path, cmq_bands=bad_bands)

@@ -67,6 +67,10 @@ def cmd_check(args: argparse.Namespace) -> int:
     if errors:
         print(f"{args.campaign}: INVALID ({len(errors)} trial{'s' if len(errors) != 1 else ''} cannot be fitted)", file=sys.stderr)
         return EXIT_INPUT
+    from .problem.transfer import cg_transfer, cg_transfer_notes
+
+    for line in cg_transfer_notes(cg_transfer(c)):
+        print(f"note: [c.g. transfer] {line}", file=sys.stderr)
     n_r = sum(int((t.radar.time_s >= t.launch.free_flight_from_s).sum()) for t in c.trials.values())
     n_m = sum(int((t.magnetometer.time_s >= t.launch.free_flight_from_s).sum()) for t in c.trials.values())
     n_warn = sum(f.severity == "warning" for f in findings)

@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 from .campaign import Campaign, load_campaign
 from .identifiability.analysis import IdentifiabilityResult, analyse, write_identifiability_json
 from .predict import cli_states, load_coefficients
+from .problem.transfer import cg_transfer, cg_transfer_notes
 
 
 def write_identifiability(result: IdentifiabilityResult, out_dir: str | os.PathLike, *, dpi: float = 100.0,
@@ -109,7 +110,9 @@ def run_fit(campaign_path_or_campaign: str | os.PathLike | Campaign, strategy: s
         fit, doc, solutions = fit_once(prepared)
         report = report.with_clock_correction(shift, fitted_clock_offsets(fit, report.thresholds, seed=tuple(shift)))
     doc["data"] = report.as_dict()
-    doc["notes"] = list(doc.get("notes") or []) + report.notes()
+    transfer = cg_transfer(prepared)
+    doc["cg_transfer"] = transfer
+    doc["notes"] = list(doc.get("notes") or []) + report.notes() + cg_transfer_notes(transfer)
     write_estimates(Path(out_dir) / ESTIMATES_FILE, doc)
     if plots:
         from .report.fit import write_fit_figures
@@ -274,7 +277,10 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
     diag = json.loads((out / "diagnostics.json").read_text())
     est = json.loads((out / "estimates.json").read_text())
     est["data"] = report.as_dict()
-    est["notes"] = list(est.get("notes") or []) + report.notes() + ([start_note] if start_note else [])
+    transfer = cg_transfer(campaign)
+    est["cg_transfer"] = transfer
+    est["notes"] = (list(est.get("notes") or []) + report.notes() + cg_transfer_notes(transfer)
+                    + ([start_note] if start_note else []))
     write_json(out / "estimates.json", est)
     if start_note:
         diag.setdefault("warnings", []).append(start_note)

@@ -10,7 +10,9 @@ must agree on:
   :data:`LAUNCH_DIRECTION_SD_DEG`;
 * :mod:`.layout` — :class:`ParameterLayout`, the vector of shared weights and per-trial
   initial states;
-* :mod:`.estimates` — ``estimates.json``, its one reader and writer.
+* :mod:`.estimates` — ``estimates.json``, its one reader and writer;
+* :mod:`.transfer` — the c.g. transfer and calibre applied to each trial, stated
+  (:func:`cg_transfer`, in ``check`` and every ``estimates.json``).
 
 The Cmq envelope is typed and checked in the vehicle layer
 (:class:`bayesaero.vehicle.Envelope`, ``vehicle.envelopes``), the c.g. offset there too
@@ -24,9 +26,10 @@ from .estimates import (ESTIMATES_FILE, SCHEMA, check_estimates, clean_json, ini
 from .launch import (LAUNCH_DIRECTION_SD, LAUNCH_DIRECTION_SD_DEG, LaunchDirection, flight_path_angles,
                      launch_deviation, launch_direction_logp)
 from .layout import ParameterLayout, split_x0_parameter, x0_parameter
+from .transfer import cg_transfer, cg_transfer_notes
 
 __all__ = ["ESTIMATES_FILE", "LAUNCH_DIRECTION_SD", "LAUNCH_DIRECTION_SD_DEG", "MIN_MAGNETOMETER_SAMPLES",
            "MIN_RADAR_SAMPLES", "SCHEMA", "LaunchDirection", "ParameterLayout", "TrialData", "check_estimates",
            "clean_json", "difference_noise", "flight_path_angles", "initial_state_estimates", "launch_deviation",
-           "launch_direction_logp", "parameter_estimates", "parameter_sds", "read_estimates", "read_init",
+           "launch_direction_logp", "cg_transfer", "cg_transfer_notes", "parameter_estimates", "parameter_sds", "read_estimates", "read_init",
            "split_x0_parameter", "trial_data", "write_estimates", "x0_parameter"]

@@ -176,6 +176,11 @@ def test_fit_command_exits_0_when_the_fit_converges(small_campaign, tmp_path, ca
     assert code == 0 and doc["converged"] is True
     assert {n: p["status"] for n, p in doc["parameters"].items()} == dict.fromkeys(["CD0", "Cma0", "Cmq0", "Cld0", "Clp0"], "determined")
     assert "multiple fit converged" in capsys.readouterr().out
+    # The c.g. transfer the engine applied is in the results, per trial, with a note where it applies.
+    assert set(doc["cg_transfer"]) == set(doc["trials"])
+    for tid, t in doc["cg_transfer"].items():
+        assert t["Cma_shift"] == pytest.approx(t["CNa"] * t["dx_over_d"])
+        assert t["applied"] == any(n.startswith(f"{tid} (model") for n in doc["notes"])
 
 
 def test_fit_command_exits_3_when_the_fit_does_not_converge(small_campaign, tmp_path, capsys, monkeypatch):

@@ -385,8 +385,22 @@ def build_model(
         for t in trial_list])
     if noise == "fixed" and not all(known):
         raise ValueError("noise='fixed' needs the noise of every trial (trial.noise)")
+    # Where the noise is estimated, the fit that starts the chains has estimated it too: its
+    # values set the integration step, the whitening and the start of the noise scales.
+    # The priors of the noise scales stay on the data-free nominal values above. With the
+    # nominal magnetometer noise (5 % of |H_E|, some 15 times the real one) the whitening
+    # was that much too wide in every magnetometer-determined direction and the step was
+    # calibrated to an error 15 times too large (issue 12).
+    start_sigma = nominal_sigma.copy()
+    fit_noise = (est or {}).get("noise") or {}
+    for i, t in enumerate(trial_list):
+        got = fit_noise.get(t.id) or {}
+        for cols, key in ((slice(0, 1), "radar_m_s"), (slice(1, 4), "magnetometer")):
+            v = got.get(key)
+            if getattr(t.noise, key) is None and isinstance(v, (int, float)) and math.isfinite(v) and v > 0:
+                start_sigma[i, cols] = float(v)
 
-    trials = [TrialData.of_trial(t, vehicle, sigma_radar=nominal_sigma[i, 0], sigma_magnetometer=nominal_sigma[i, 1],
+    trials = [TrialData.of_trial(t, vehicle, sigma_radar=start_sigma[i, 0], sigma_magnetometer=start_sigma[i, 1],
                                  x0=x0[i]).with_calibrated_step(aero, x0[i], values, step_s=(step_s or {}).get(t.id))
               for i, t in enumerate(trial_list)]
     launch = [LaunchDirection.of_trial(t) for t in trial_list]
@@ -430,7 +444,7 @@ def build_model(
             for k in range(B.shape[1]):
                 extra.append((free.index(n), B[m_idx, k]))
                 extra_sd.append(tau_scale[n])
-    cov = laplace_covariance(trials, aero, values, x0, nominal_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
+    cov = laplace_covariance(trials, aero, values, x0, start_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
                              launch, extra, extra_sd)
     if est is not None:
         # Trust the fit's marginal sds where it gives them (same correlation structure).
@@ -481,9 +495,9 @@ def build_model(
 
         if estimate_noise:
             s_r = pm.HalfNormal("sigma_radar", sigma=2.0 * nominal_sigma[:, 0], dims="trial",
-                                initval=nominal_sigma[:, 0])
+                                initval=start_sigma[:, 0])
             s_m = pm.HalfNormal("sigma_magnetometer", sigma=2.0 * nominal_sigma[:, 1], dims="trial",
-                                initval=nominal_sigma[:, 1])
+                                initval=start_sigma[:, 1])
             sigma = pt.stack([s_r, s_m, s_m, s_m], axis=1)
         else:
             sigma = pt.as_tensor(nominal_sigma)

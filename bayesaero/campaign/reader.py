@@ -264,12 +264,37 @@ def _read(folder: Path) -> tuple[Campaign | None, list[Problem]]:
     trials = {tid: _trial(folder / TRIALS_DIR / tid, tid, defaults, problems) for tid in _trial_ids(folder, problems)}
     if problems or vehicle is None:
         return None, problems.problems
+    trials = _one_name_per_mass_property_set(trials, vehicle)
     return (
         Campaign(
             name=name, vehicle=vehicle, trials=trials, atmosphere=atmosphere, earth_field=earth_field, path=folder, truth=truth,  # type: ignore[arg-type]
         ),
         [],
     )
+
+
+def _one_name_per_mass_property_set(trials: dict[str, Trial], vehicle: Vehicle) -> dict[str, Trial]:
+    """Trials that give a ``[mass]`` table and no ``model`` name, renamed by their values.
+
+    Such a trial's set is named after the trial, so two trials of one physical model would
+    count as two models (the hierarchy gives each its own Cma0/Cmq0 deviation, one trial
+    each). Identical mass properties are one model: the vehicle's model with those values
+    when there is one, else the first trial that gives them.
+    """
+    from dataclasses import replace
+
+    def key(m: MassProperties) -> tuple:
+        return tuple((f, getattr(m, f)) for f in m.__dataclass_fields__ if f != "name")
+
+    known = {key(m): name for name, m in vehicle.models.items()}
+    out = {}
+    for tid, t in trials.items():
+        if t.model.name == tid and tid not in vehicle.models:  # a [mass] of its own, no model name
+            name = known.setdefault(key(t.model), tid)
+            if name != t.model.name:
+                t = replace(t, model=replace(t.model, name=name))
+        out[tid] = t
+    return out
 
 
 def _vehicle(doc: TomlDocument, folder: Path, problems: ProblemCollector) -> Vehicle | None:

@@ -119,6 +119,27 @@ def test_mass_override_and_model_of_its_own(camp: Path) -> None:
     assert m2.name == "case2" and m2.diameter_m == c.vehicle.diameter_m and m2.Ix == 4.1e-5
 
 
+def test_trials_with_identical_mass_tables_are_one_model(camp: Path) -> None:
+    """Two trials giving the same [mass] and no model name fly one physical model (one set for the
+    hierarchy); a [mass] equal to a vehicle model's values is that model."""
+    own = "[mass]\nmass_kg = 0.3452\nxcg_from_nose_m = 0.168\nIx = 4.1e-5\nIy = 1.75e-3\nIz = 1.75e-3\n"
+    for tid in ("case1", "case2"):
+        replace_in(trial_file(camp, "trial.toml", tid), 'model = "C2"\n', "")
+        with trial_file(camp, "trial.toml", tid).open("a") as fh:
+            fh.write(own)
+    c = load_campaign(camp)
+    assert c.trials["case1"].model.name == c.trials["case2"].model.name == "case1"
+    assert c.trials["case1"].model == c.trials["case2"].model
+
+    a2 = load_campaign(camp).vehicle.models["A2"]
+    a2_mass = "".join(f"{k} = {getattr(a2, k)!r}\n" for k in ("mass_kg", "xcg_from_nose_m", "Ix", "Iy", "Iz",
+                                                            "diameter_m", "length_m", "cant_deg"))
+    path = trial_file(camp, "trial.toml", "case2")
+    path.write_text(path.read_text().replace(own, "[mass]\n" + a2_mass))
+    c = load_campaign(camp)
+    assert c.trials["case2"].model.name == "A2" and c.trials["case1"].model.name == "case1"
+
+
 def test_raw_frame_calibration(camp: Path) -> None:
     cal = MagnetometerCalibration("raw", [2.0, 3.0, 4.0], [[1, 0.01, 0], [0, 1, 0.02], [0, 0, 1]], [0.5, -0.5, 1.0])
     rows = magnetometer_rows()

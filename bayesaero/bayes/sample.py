@@ -34,6 +34,7 @@ import numpy as np
 import pymc as pm
 import xarray as xr
 
+from ..parallel import die_with_parent
 from ..problem.estimates import ESTIMATES_FILE, write_estimates
 from ..tomlfile import write_atomic
 from .draws import (constant_data, envelope_pressures, log_prior_terms, observed_data, pointwise_loglik, prior_group,
@@ -170,7 +171,8 @@ def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int,
         _FORKED.update(pymc_model=pymc_model, kwargs=dict(kwargs), seed=int(seed), chain_dir=chain_dir,
                        tags=dict(tags))
         try:
-            with ProcessPoolExecutor(max_workers=min(cores, len(todo)), mp_context=mp.get_context("fork")) as ex:
+            with ProcessPoolExecutor(max_workers=min(cores, len(todo)), mp_context=mp.get_context("fork"),
+                                     initializer=die_with_parent) as ex:
                 parts.update(zip(todo, ex.map(_one_chain, todo)))
         finally:
             _FORKED.clear()

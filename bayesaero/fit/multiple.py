@@ -102,6 +102,11 @@ def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str
     return values
 
 
+#: Largest reduced chi^2 of a converged multiple fit (weighted residuals about twice the
+#: noise); above it the fit reports "not converged" (a fit of the right model has about 1).
+MISFIT_CHI2 = 4.0
+
+
 class MultipleFit:
     """Multiple fit of a campaign (thesis 3.5, step 2, eq. 3.25).
 
@@ -288,7 +293,11 @@ class MultipleFit:
         self.correlation_ = unc.correlation
         self.sd_ = {n: unc.entry(n)["sd"] for n in free}
         self.uncertainty_ = unc
-        self.converged_ = m.converged
+        # An optimizer that stops at a point the model cannot fit (a local minimum, data
+        # faults left in) has converged to nothing a range engineer can use: the weighted
+        # residuals must be of the size of the noise.
+        self.misfit_ = bool(np.isfinite(unc.reduced_chi2) and unc.reduced_chi2 > MISFIT_CHI2)
+        self.converged_ = bool(m.converged and not self.misfit_)
         # A fit that stopped early has no Cramer-Rao meaning: never call it "determined".
         self.status_ = {n: self.entry(n)["status"] for n in free}
         self.x0_ = x0_fit
@@ -312,6 +321,10 @@ class MultipleFit:
                          "domain) and were rejected")
         if not m.converged:
             notes.append(f"not converged: {m.message}")
+        elif self.misfit_:
+            notes.append(f"not converged: the optimizer stopped at reduced chi^2 {unc.reduced_chi2:.3g} (> "
+                         f"{MISFIT_CHI2:g}): the residuals are far larger than the noise, so this is no minimum of a "
+                         "model that fits the data (look for data faults left in, a wrong vehicle or wrong held terms)")
         for e in self.envelope_:
             if e["active"]:
                 notes.append(f"envelope of {e['coefficient']} is active (range on the grid {e['min_on_grid']:.3g} ... "
@@ -330,4 +343,4 @@ class MultipleFit:
         return e
 
 
-__all__ = ["DEFAULT_TERMS", "MultipleFit", "check_parameters", "default_parameters", "project_tabular"]
+__all__ = ["DEFAULT_TERMS", "MISFIT_CHI2", "MultipleFit", "check_parameters", "default_parameters", "project_tabular"]

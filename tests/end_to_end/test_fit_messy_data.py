@@ -292,7 +292,9 @@ def test_clipped_channel_kept_does_not_crash_the_fit(clean, tmp_path_factory):
     """With cleaning off, the clipped case5 spoils its single fit so that the projected
     start tumbles case1: the multiple fit restarts from the nominal weights (said in the
     notes), rejects the proposals that tumble, and says that it did not converge -- it
-    never stops with an integration error. The clipping stays named in the notes."""
+    never stops with an integration error. The clipping stays named in the notes. Where the
+    optimizer stops at a point whose residuals are far above the noise (reduced chi^2 above
+    MISFIT_CHI2) that is reported as not converged too, never as a determined estimate."""
     tr = clean.trials["case5"]
     m = np.array(tr.magnetometer.values)
     rail = 0.7 * np.nanmax(m[:, 2])
@@ -301,5 +303,6 @@ def test_clipped_channel_kept_does_not_crash_the_fit(clean, tmp_path_factory):
     notes = " ".join(doc["notes"])
     assert "started from the vehicle's nominal weights" in notes
     assert "clipped" in notes and "NOT blanked" in notes
+    assert doc["reduced_chi2"] > 4.0 and "not converged" in notes
     assert doc["converged"] is False and all(p["status"] == "not converged" for p in doc["parameters"].values()
                                              if not p.get("fixed"))

@@ -39,6 +39,8 @@ def _kill_job_and_count_survivors(script: str, tmp_path: Path, ready, timeout: f
             time.sleep(0.2)
             alive = [pid for pid in children if psutil.pid_exists(pid)
                      and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE]
+        for pid in alive:  # a failing test leaves nothing running either
+            os.kill(pid, signal.SIGKILL)
         return alive
     finally:
         if job.poll() is None:

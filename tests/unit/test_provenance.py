@@ -124,7 +124,9 @@ def test_simulated_campaign_records_its_provenance_and_checks_clean(tiny, capsys
     capsys.readouterr()
     assert main(["check", str(tiny / "camp")]) == 0
     captured = capsys.readouterr()
-    assert "OK" in captured.out and "warning" not in captured.out and captured.err == ""
+    # Clean: nothing on stderr but the notes of the c.g. transfer the engine applies (C2 and D2 are off the reference).
+    assert "OK" in captured.out and "warning" not in captured.out
+    assert all(ln.startswith("note: [c.g. transfer]") for ln in captured.err.splitlines())
 
 
 def test_same_seed_gives_byte_identical_files_and_another_seed_other_data(tiny, tmp_path):

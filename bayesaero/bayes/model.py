@@ -198,7 +198,7 @@ def hierarchy_basis(mass_properties: Sequence[MassProperties], parameter: str, v
     m = len(mass_properties)
     A = [np.ones(m)]
     if parameter.startswith("Cma"):
-        dx = np.array([(mp.xcg_from_nose_m - vehicle.xcg_ref_from_nose_m) / mp.diameter_m for mp in mass_properties])
+        dx = np.array([vehicle.cg_offset(mp) for mp in mass_properties])
         A.append(dx)
     if shared is not None:
         shared = np.asarray(shared, float).reshape(m, -1)

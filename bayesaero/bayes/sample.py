@@ -34,7 +34,7 @@ import numpy as np
 import pymc as pm
 import xarray as xr
 
-from ..parallel import die_with_parent
+from ..processes import die_with_parent
 from ..problem.estimates import ESTIMATES_FILE, write_estimates
 from ..tomlfile import write_atomic
 from .draws import (constant_data, envelope_pressures, log_prior_terms, observed_data, pointwise_loglik, prior_group,

@@ -26,13 +26,14 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..campaign import Campaign
-from ..dynamics import INITIAL_STATE_NAMES, body_velocity, euler_to_dcm_EB, total_angle_of_attack
+from ..dynamics import INITIAL_STATE_NAMES, total_angle_of_attack
 from ..errors import InputError, Problem
 from ..identifiability.analysis import CHANNELS, build_global_sensitivity, parameter_scales
 from ..identifiability.sensitivity import fisher_information
+from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection
 
-#: Default sd of the line of fire, deg (as the multiple fit's launch-direction pseudo-measurement).
-LAUNCH_SD_DEG = 1.0
+#: Default sd of the line of fire, deg: the one of the fit and the sampler.
+LAUNCH_SD_DEG = LAUNCH_DIRECTION_SD_DEG
 _N_X0 = len(INITIAL_STATE_NAMES)
 
 
@@ -41,28 +42,18 @@ def weight_scales(campaign: Campaign, weights: Sequence[str], values: np.ndarray
     return parameter_scales(list(weights), campaign, np.asarray(values, float), {})
 
 
-def _launch_direction(x0: np.ndarray) -> np.ndarray:
-    """Elevation and azimuth of the initial velocity, rad."""
-    V, alpha, beta, _, _, _, phi, theta, psi = np.asarray(x0, float)
-    T = np.array(euler_to_dcm_EB(phi, theta, psi), float)
-    v = T @ np.array(body_velocity(1.0, alpha, beta), float)
-    return np.array([math.asin(max(-1.0, min(1.0, -v[2]))), math.atan2(v[1], v[0])])
-
-
 def launch_direction_precision(x0: np.ndarray, x0_scale: np.ndarray, sd_deg: float) -> np.ndarray:
-    """Precision (9x9, scaled initial state) of the line of fire known to ``sd_deg``."""
+    """Precision (9x9, scaled initial state) of the line of fire known to ``sd_deg``.
+
+    The fit's and the sampler's term (:class:`bayesaero.problem.LaunchDirection`), in the
+    scaled initial state ``x0 / x0_scale`` of the sensitivities.
+    """
     if not sd_deg or not math.isfinite(sd_deg):
         return np.zeros((_N_X0, _N_X0))
-    J = np.zeros((2, _N_X0))
-    for j in (1, 2, 6, 7, 8):  # the angles that set the velocity direction
-        h = 1e-6
-        xp, xm = np.array(x0, float), np.array(x0, float)
-        xp[j] += h
-        xm[j] -= h
-        d = _launch_direction(xp) - _launch_direction(xm)
-        d[1] = math.remainder(d[1], 2 * math.pi)
-        J[:, j] = d / (2 * h) * x0_scale[j]
-    return J.T @ J / math.radians(sd_deg) ** 2
+    # The precision depends on the direction's derivatives only, not on the gun's angles.
+    P = LaunchDirection(0.0, 0.0, math.radians(sd_deg)).precision(np.asarray(x0, float))
+    s = np.asarray(x0_scale, float)
+    return P * np.outer(s, s)
 
 
 def schur_information(F: np.ndarray, n_weights: int, x0_precision: np.ndarray | None = None) -> np.ndarray:

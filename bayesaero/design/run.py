@@ -32,6 +32,7 @@ from ..campaign import Campaign, load_campaign
 from ..dynamics import INITIAL_STATE_NAMES
 from ..errors import InputError, IntegrationError, Problem
 from ..parallel import Task, fingerprint, jsonable, run_many
+from ..problem.estimates import ESTIMATES_FILE, initial_state_estimates, load_json, read_estimates, weight_values
 from ..tomlfile import write_text_atomic
 from ..vehicle import check_parameters, default_parameters
 from .candidates import Candidate, CandidateSet, load_candidates
@@ -74,29 +75,10 @@ class Estimate:
         return self.values.shape[0]
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(Problem(str(path), f"cannot read: {exc.strerror or exc}")) from None
-    except ValueError as exc:
-        raise InputError(Problem(str(path), f"not valid JSON: {exc}")) from None
-    if not isinstance(doc, dict):
-        raise InputError(Problem(str(path), "must be a JSON object"))
-    return doc
-
-
-def _number(doc: Mapping, path: Path, key: str) -> float:
-    v = doc.get("estimate") if isinstance(doc, Mapping) else None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise InputError(Problem(str(path), "needs a finite number 'estimate'", key=key))
-    return float(v)
-
-
 def estimate_from_fit(campaign: Campaign, fit_dir: str | os.PathLike) -> Estimate:
     """The estimate of a multiple fit's ``estimates.json`` (read as a file: no fit import)."""
     path = Path(fit_dir) / "estimates.json" if Path(fit_dir).is_dir() else Path(fit_dir)
-    doc = _read_json(path)
+    doc = read_estimates(path)
     if doc.get("strategy") != "multiple":
         raise InputError(Problem(str(path), "design needs the shared weights of a multiple fit "
                                             f"(strategy 'multiple'), got {doc.get('strategy')!r}", key="strategy"))
@@ -108,16 +90,13 @@ def estimate_from_fit(campaign: Campaign, fit_dir: str | os.PathLike) -> Estimat
     unknown = [n for n in list(params) + list(doc.get("fixed") or {}) if n not in values]
     if unknown:
         raise InputError([Problem(str(path), f"not a weight of vehicle {campaign.vehicle.name}", key=n) for n in unknown])
-    for n, v in (doc.get("fixed") or {}).items():
-        values[n] = float(v)
-    for n, e in params.items():
-        values[n] = _number(e, path, f"parameters.{n}")
-    trials = doc.get("trials") if isinstance(doc.get("trials"), dict) else {}
+    values.update(weight_values(doc))
+    states = initial_state_estimates(doc)  # complete: read_estimates checked every state
     x0 = {}
     for tid in campaign.trials:
-        if tid not in trials:
+        if tid not in states:
             raise InputError(Problem(str(path), f"the fit has no trial {tid} of campaign {campaign.name}", key="trials"))
-        x0[tid] = np.array([_number(trials[tid].get(n), path, f"trials.{tid}.{n}") for n in INITIAL_STATE_NAMES])
+        x0[tid] = np.array([states[tid][n] for n in INITIAL_STATE_NAMES])
     noise = {tid: {k: v for k, v in (doc.get("noise") or {}).get(tid, {}).items() if k in ("radar_m_s", "magnetometer")}
              for tid in campaign.trials}
     vec = np.array([values[n] for n in aero.parameter_names])[None]
@@ -132,7 +111,10 @@ def estimate_from_posterior(campaign: Campaign, posterior_dir: str | os.PathLike
     nc = folder / "posterior.nc"
     if not nc.is_file():
         raise InputError(Problem(str(nc), "file is missing (give the folder of a `bayesaero sample` run)"))
-    est = _read_json(folder / "estimates.json")
+    # Only which weights were sampled is read here (the draws come from posterior.nc).
+    est = load_json(folder / ESTIMATES_FILE)
+    if not isinstance(est, dict):
+        raise InputError(Problem(str(folder / ESTIMATES_FILE), "must be a JSON object (a sampler's estimates.json)"))
     params = est.get("parameters") if isinstance(est.get("parameters"), dict) else {}
     free = tuple(n for n, e in params.items() if isinstance(e, dict) and not e.get("fixed"))
     if not free:

@@ -181,6 +181,18 @@ def parameter_estimates(doc: Mapping[str, Any]) -> dict[str, float]:
     return {n: float(e["estimate"]) for n, e in doc.get("parameters", {}).items()}
 
 
+def weight_values(doc: Mapping[str, Any]) -> dict[str, float]:
+    """Every weight an ``estimates.json`` states: its estimated ones and the ``fixed`` (held) ones.
+
+    Entries that are not finite numbers are left out, so that a report can read an
+    unchecked file.
+    """
+    out = {n: float(e["estimate"]) for n, e in (doc.get("parameters") or {}).items()
+           if isinstance(e, Mapping) and _finite(e.get("estimate"))}
+    out.update({n: float(v) for n, v in (doc.get("fixed") or {}).items() if _finite(v)})
+    return out
+
+
 def parameter_sds(doc: Mapping[str, Any]) -> dict[str, float]:
     """Weight name -> ``sd`` where the document gives a finite positive one."""
     out = {}
@@ -207,4 +219,4 @@ def initial_state_estimates(doc: Mapping[str, Any]) -> dict[str, dict[str, Any]]
 
 
 __all__ = ["ESTIMATES_FILE", "KNOWN_STRATEGIES", "SCHEMA", "check_estimates", "clean_json", "initial_state_estimates", "load_json",
-           "parameter_estimates", "parameter_sds", "read_estimates", "read_init", "write_estimates"]
+           "parameter_estimates", "parameter_sds", "weight_values", "read_estimates", "read_init", "write_estimates"]

@@ -85,7 +85,7 @@ def _models(*xcg):
 
 
 def test_hierarchy_basis_zero_sum_and_orthogonal_to_cg():
-    veh = SimpleNamespace(xcg_ref_from_nose_m=0.16915)
+    veh = load_vehicle("basic_finner")  # reference c.g. 0.16915 m
     models = _models(0.1827, 0.16818, 0.1827)  # B2, C2, D2 of the Basic Finner campaign
     B = hierarchy_basis(models, "Cmq0", veh)
     assert B.shape == (3, 2)

@@ -53,7 +53,7 @@ def test_forked_chain_processes_die_with_the_job(tmp_path):
         import multiprocessing as mp, time
         from concurrent.futures import ProcessPoolExecutor
         from pathlib import Path
-        from bayesaero.parallel import die_with_parent
+        from bayesaero.processes import die_with_parent
 
         def chain(k):
             Path(f"chain{k}.started").touch()

@@ -13,6 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ...problem.estimates import weight_values
 from ..blocks import (Block, ReportContext, ResultFolder, Section, TableBlock, bullets, figure,
                         report_section, text)
 
@@ -101,11 +102,8 @@ def campaign_section(ctx: ReportContext) -> list[Block]:
 
 def estimate_values(estimates: dict, aero: Any) -> dict[str, float]:
     """Weights of an ``estimates.json`` (estimates, and the fixed ones) that ``aero`` has."""
-    values = {n: p["estimate"] for n, p in (estimates.get("parameters") or {}).items()
-              if isinstance(p, dict) and isinstance(p.get("estimate"), (int, float))}
-    values.update({n: v for n, v in (estimates.get("fixed") or {}).items() if isinstance(v, (int, float))})
     names = set(aero.parameter_names)
-    return {n: float(v) for n, v in values.items() if n in names}
+    return {n: v for n, v in weight_values(estimates).items() if n in names}
 
 
 def predicted_flights(ctx: ReportContext, folder: ResultFolder) -> dict[str, Any]:

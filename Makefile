@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_fit.py --out benchmarks/fit.json
 	$(BIN)/python benchmarks/bench_bayes.py
 	$(BIN)/python benchmarks/bench_timings.py --out benchmarks/timings.json
+	$(BIN)/python benchmarks/bench_design.py --out benchmarks/design.json
 
 clean:
 	rm -rf $(VENV) reports/demo .pytest_cache

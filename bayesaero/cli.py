@@ -169,6 +169,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0 if doc.get("converged") else EXIT_NUMERICAL
 
 
+def _progress_printer(args: argparse.Namespace):
+    """A progress line printer to stderr, or None when ``--progress-every 0``."""
+    if not getattr(args, "progress_every", 0):
+        return None
+    return lambda line: print(line, file=sys.stderr, flush=True)
+
+
 def cmd_sample(args: argparse.Namespace) -> int:
     from .pipeline import run_sample
 
@@ -192,7 +199,8 @@ def cmd_sample(args: argparse.Namespace) -> int:
                       lambda: run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains,
                                          seed=args.seed, sampler=args.sampler, init=args.init,
                                          likelihood=args.likelihood, free=free, predictive=args.predictive,
-                                         cores=args.cores, adaptation=args.adaptation, command=command))
+                                         cores=args.cores, adaptation=args.adaptation, command=command,
+                                         progress=_progress_printer(args), progress_every_s=args.progress_every))
     print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s",
                                                           "resumed_chains")}))
     print(f"wrote {out / 'posterior.nc'}, {out / 'estimates.json'}, {out / 'diagnostics.json'}")
@@ -269,7 +277,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
     out = _out_dir(args.out, args.force)
-    for line in run_demo(out, seed=args.seed, command=_command(args), draws=args.draws, tune=args.tune):
+    for line in run_demo(out, seed=args.seed, command=_command(args), draws=args.draws, tune=args.tune,
+                         progress=lambda line: print(line, file=sys.stderr, flush=True)):
         print(line)
     return 0
 
@@ -304,6 +313,17 @@ def nonnegative_int(text: str) -> int:
 def seed_int(text: str) -> int:
     """A random seed, 0 ... 2^32 - 1."""
     return _integer(text, 0, f"an integer from 0 to {MAX_SEED}", MAX_SEED)
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite number >= 0 (--progress-every, seconds)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
 
 
 def gamma_bound(text: str) -> float:
@@ -517,6 +537,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also draw N posterior predictive signals (group posterior_predictive, predictive "
                         "coverage in diagnostics.json, figures/predictive_<trial>.png)")
     p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (default: min(chains, CPUs))")
+    p.add_argument("--progress-every", type=nonnegative_float, default=15.0, metavar="S",
+                   help="print a progress line to stderr every S seconds while the chains run (draws per chain, "
+                        "divergences so far, time left); 0: none")
     p.add_argument("--adaptation", choices=["diag", "low_rank"], default="diag",
                    help="nutpie mass-matrix adaptation; low_rank also learns correlations the whitening leaves "
                         "(docs/BAYES.md: on the built-in Basic Finner campaign R-hat 1.006 instead of 1.015, "

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 from .bayes.summary import truth_coverage
 from .campaign import load_campaign, write_campaign
@@ -30,12 +30,13 @@ from .simulate import builtin_plan_path, simulate_to
 
 
 def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draws: int = 1000,
-             tune: int = 1000) -> Iterator[str]:
+             tune: int = 1000, progress: Callable[[str], None] | None = None) -> Iterator[str]:
     """Run the demo into ``out``; yields progress lines.
 
     ``command`` (default ``"bayesaero demo --seed SEED"``) is recorded with the seed in
     every result's provenance. ``draws``, ``tune``: NUTS draws and tuning steps per chain
-    of the posterior (the defaults take about 350 s on 2 cores).
+    of the posterior (the defaults take about 350 s on 2 cores). ``progress`` receives the
+    sampler's progress lines (:mod:`bayesaero.bayes.progress`) while the chains run.
     """
     from .report import write_flight_report
 
@@ -62,7 +63,8 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
            f"largest |estimate - truth| = {worst:.2f} sd -> {out / 'fit' / 'estimates.json'}")
     yield f"sampling the posterior: 2 chains x {draws} draws after {tune} tuning steps ..."
     diag = run_sample(campaign, out / "posterior", draws=draws, tune=tune, chains=2, seed=seed,
-                      init=out / "fit" / "estimates.json", predictive=100, command=command)
+                      init=out / "fit" / "estimates.json", predictive=100, command=command,
+                      progress=progress)
     post = json.loads((out / "posterior" / "estimates.json").read_text())
     cover = truth_coverage(post, campaign.truth.values)
     cna = ", ".join(f"{e['mean']:.2f} +/- {e['sd']:.2f} at Mach {e['mach']:g}" for e in post["CNa"].values())

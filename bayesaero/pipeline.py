@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from .campaign import Campaign, load_campaign
 from .identifiability.analysis import IdentifiabilityResult, analyse, write_identifiability_json
@@ -232,7 +232,9 @@ def _figure_data(diag: dict, name: str, compute):
 def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLike, *, draws: int = 1000,
                tune: int = 1000, chains: int = 2, seed: int = 0, sampler: str = "nutpie",
                init: str | os.PathLike | None = None, predictive: int = 0, cores: int | None = None,
-               command: str | None = None, plots: bool = True, clean: bool = True, **model_kwargs: Any) -> dict:
+               command: str | None = None, plots: bool = True, clean: bool = True,
+               progress: Callable[[str], None] | None = None, progress_every_s: float = 15.0,
+               **model_kwargs: Any) -> dict:
     """Back end of ``bayesaero sample``: least-squares start, posterior, files and figures.
 
     0. The data faults are handled as by the fit (:func:`run_fit`; ``clean``): the report
@@ -244,7 +246,9 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
        A fit that did not converge is not used: the sampler then starts from the nominal
        weights (said in ``estimates.json`` under ``start``).
     2. Sampling (:func:`bayesaero.bayes.sample.sample`): finished chains are checkpointed
-       in ``out_dir/chains`` and reused by a re-run with the same settings.
+       in ``out_dir/chains`` and reused by a re-run with the same settings; ``progress``
+       receives a line (draws per chain, divergences, time left) every
+       ``progress_every_s`` seconds.
     3. ``posterior.nc``, ``estimates.json``, ``diagnostics.json``,
        ``posterior_identifiability.json`` and, with ``plots``, the figures in
        ``out_dir/figures`` (correlation, contraction, Cmq bands, predictive bands) and
@@ -273,7 +277,8 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
         if init is None:
             start_note = "the least-squares fit did not converge: sampling started from the nominal weights"
     tree = sample(campaign, out, draws=draws, tune=tune, chains=chains, seed=seed, sampler=sampler, init=init,
-                  cores=cores, predictive=predictive, provenance=prov, **model_kwargs)
+                  cores=cores, predictive=predictive, provenance=prov, progress=progress,
+                  progress_every_s=progress_every_s, **model_kwargs)
     diag = json.loads((out / "diagnostics.json").read_text())
     est = json.loads((out / "estimates.json").read_text())
     est["data"] = report.as_dict()

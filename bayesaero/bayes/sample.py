@@ -26,7 +26,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -42,6 +42,7 @@ from .draws import (constant_data, envelope_pressures, log_prior_terms, observed
 from .model import CampaignModel, build_model
 from .posterior import identifiability
 from .predictive import posterior_predictive, predictive_check
+from .progress import ProgressReporter, SamplingProgress
 from .summary import convergence, diagnostics, estimates
 
 if TYPE_CHECKING:
@@ -103,18 +104,46 @@ def _interrupt_guard(what: str):
         raise KeyboardInterrupt(f"{what} interrupted")
 
 
+def _nutpie_seed(seed: int) -> int:
+    """The seed ``pm.sample(nuts_sampler="nutpie", chains=1, random_seed=seed)`` hands nutpie.
+
+    The chains were sampled through ``pm.sample`` before they reported progress; calling
+    nutpie with the same derived seed keeps their draws bit-identical.
+    """
+    return int(np.random.default_rng(seed).spawn(1)[0].integers(2**30))
+
+
 def _run_chain(pymc_model: pm.Model, kwargs: Mapping[str, Any], seed: int, chain: int, chain_dir: Path | None,
-               tags: Mapping[str, Any]) -> dict[str, xr.Dataset]:
-    """Sample one chain (seed ``seed + 7919 * chain``); write its checkpoint when asked."""
+               tags: Mapping[str, Any], progress: SamplingProgress | None = None) -> dict[str, xr.Dataset]:
+    """Sample one chain (seed ``seed + 7919 * chain``); write its checkpoint when asked.
+
+    nutpie is called directly rather than through ``pm.sample``, which takes nutpie's
+    progress callback for its own bar: the chain's draws and divergences go to
+    ``progress`` (shared memory, readable by the job while the chain runs in a child).
+    """
     kw = dict(kwargs)
-    if kw.get("nuts_sampler") == "pymc":
-        kw.update(cores=1, init="adapt_diag")
+    chain_seed = seed + 7919 * chain
     with pymc_model, _interrupt_guard(f"chain {chain}"):
-        tree = _as_tree(pm.sample(chains=1, random_seed=seed + 7919 * chain, **kw))
+        if kw.get("nuts_sampler") == "pymc":
+            kw.update(cores=1, init="adapt_diag")
+            if progress is not None:
+                kw["callback"] = progress.pymc_callback(chain, int(kw["tune"]))
+            tree = _as_tree(pm.sample(chains=1, random_seed=chain_seed, **kw))
+        else:
+            import nutpie
+
+            compiled = nutpie.compile_pymc_model(pymc_model, backend="numba")
+            tree = _as_tree(nutpie.sample(
+                compiled, draws=int(kw["draws"]), tune=max(int(kw["tune"]), 1), chains=1, cores=1,
+                seed=_nutpie_seed(chain_seed), save_warmup=False, progress_bar=False,
+                progress_callback=None if progress is None else progress.nutpie_callback(chain),
+                progress_rate=1000, **dict(kw.get("nuts") or {})))
     groups = {name: tree[name].to_dataset().load() for name in tree.children}
     got = groups["posterior"].sizes.get("draw", 0)
     if got != kwargs["draws"]:  # the sampler stopped early (interrupted): never keep it as a finished chain
         raise KeyboardInterrupt(f"chain {chain} stopped after {got} of {kwargs['draws']} draws")
+    if progress is not None:
+        progress.mark_finished(chain)
     if chain_dir is not None:
         out = xr.DataTree.from_dict(groups)
         out.attrs.update({k: str(v) for k, v in tags.items()}, chain=str(chain))
@@ -125,7 +154,7 @@ def _run_chain(pymc_model: pm.Model, kwargs: Mapping[str, Any], seed: int, chain
 def _one_chain(chain: int) -> dict[str, xr.Dataset]:
     """Child process: one chain of the PyMC model set up before the fork."""
     f = _FORKED
-    return _run_chain(f["pymc_model"], f["kwargs"], f["seed"], chain, f["chain_dir"], f["tags"])
+    return _run_chain(f["pymc_model"], f["kwargs"], f["seed"], chain, f["chain_dir"], f["tags"], f["progress"])
 
 
 def read_chain(chain_dir: str | Path, chain: int, tags: Mapping[str, Any]) -> dict[str, xr.Dataset] | None:
@@ -144,7 +173,8 @@ def read_chain(chain_dir: str | Path, chain: int, tags: Mapping[str, Any]) -> di
 
 
 def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int, seed: int, cores: int, *,
-                   processes: bool, chain_dir: Path | None, tags: Mapping[str, Any]) -> tuple[xr.DataTree, list[int]]:
+                   processes: bool, chain_dir: Path | None, tags: Mapping[str, Any],
+                   progress: SamplingProgress | None = None) -> tuple[xr.DataTree, list[int]]:
     """Every chain (reusing finished checkpoints), merged along ``chain``; also the resumed chains.
 
     With ``processes`` the missing chains run in forked processes, at most ``cores`` at a
@@ -163,13 +193,16 @@ def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int,
             if got is not None:
                 parts[c] = got
     resumed = sorted(parts)
+    if progress is not None:
+        for c in resumed:
+            progress.mark_finished(c)
     todo = [c for c in range(chains) if c not in parts]
     if todo and processes and min(cores, len(todo)) > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         _FORKED.update(pymc_model=pymc_model, kwargs=dict(kwargs), seed=int(seed), chain_dir=chain_dir,
-                       tags=dict(tags))
+                       tags=dict(tags), progress=progress)
         try:
             with ProcessPoolExecutor(max_workers=min(cores, len(todo)), mp_context=mp.get_context("fork"),
                                      initializer=die_with_parent) as ex:
@@ -178,7 +211,7 @@ def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int,
             _FORKED.clear()
     else:
         for c in todo:
-            parts[c] = _run_chain(pymc_model, kwargs, seed, c, chain_dir, tags)
+            parts[c] = _run_chain(pymc_model, kwargs, seed, c, chain_dir, tags, progress)
     ordered = [parts[c] for c in range(chains)]
     groups = {}
     for name in ordered[0]:
@@ -192,7 +225,8 @@ def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int,
 
 def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int = 1000, tune: int = 1000, chains: int = 2,
            seed: int = 0, sampler: str = "nutpie", init: str | Path | Mapping[str, Any] | None = None,
-           cores: int | None = None, progressbar: bool = False, prior_draws: int = 500,
+           cores: int | None = None, progress: Callable[[str], None] | None = None, progress_every_s: float = 15.0,
+           prior_draws: int = 500,
            chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
            provenance: Mapping[str, Any] | None = None, adaptation: str = "diag", target_accept: float | None = None,
            **model_kwargs: Any) -> xr.DataTree:
@@ -213,6 +247,11 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
         Least-squares ``estimates.json``: start point and scale (see :func:`build_model`).
     cores : int, optional
         Chains run at the same time (default ``min(chains, cpu_count)``).
+    progress : callable, optional
+        Receives a progress line every ``progress_every_s`` seconds while the chains run
+        and one at the end: per chain its phase, draws so far (tuning included) and
+        divergences, and the time left (:mod:`.progress`). The command line prints them
+        to stderr.
     chain_processes : bool, optional
         One forked process per chain (default: with several chains and cores, see
         :func:`_sample_chains`).
@@ -251,14 +290,17 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
             "target_accept": target_accept,
             "fingerprint": fingerprint(campaign, cm, model_kwargs)}
     t_start = time.perf_counter()
-    kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=progressbar,
+    kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=False,
                   compute_convergence_checks=False)
     nuts = ({"adaptation": adaptation} if sampler == "nutpie" and adaptation != "diag" else {}) | (
         {"target_accept": float(target_accept)} if target_accept is not None else {})
     if nuts:
         kwargs["nuts"] = nuts
-    tree, resumed = _sample_chains(cm.pymc_model, kwargs, chains, seed, n_cores, processes=chain_processes,
-                                   chain_dir=None if chain_dir is None else Path(chain_dir), tags=tags)
+    bar = SamplingProgress(chains, draws + tune)
+    with ProgressReporter(bar, progress, progress_every_s):
+        tree, resumed = _sample_chains(cm.pymc_model, kwargs, chains, seed, n_cores, processes=chain_processes,
+                                       chain_dir=None if chain_dir is None else Path(chain_dir), tags=tags,
+                                       progress=bar)
     wall = time.perf_counter() - t_start
     groups = {name: tree[name].to_dataset() for name in tree.children}
     post = groups["posterior"] = with_pooling_scales(cm, groups["posterior"], seed)

@@ -176,7 +176,7 @@ def coefficient_data(ctx: ReportContext, coefficient: str) -> dict[str, Any]:
 
 def _prior_curves(vehicle) -> dict[str, dict]:
     """The CFD/PRODAS ``[curves.<C>]`` of the vehicle's prior file ({} when it has none)."""
-    from ...bayes.priors import load_prior_tables, prior_file
+    from ...problem.priors import load_prior_tables, prior_file
 
     return load_prior_tables(prior_file(vehicle))
 

@@ -513,7 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "automatic first guesses and Cramer-Rao bounds; writes estimates.json.")
     p.add_argument("campaign", help="campaign folder")
     p.add_argument("--strategy", choices=["single", "multiple"], default="multiple")
-    p.add_argument("--parameters", type=name_list, help="multiple: comma-separated weights (CD0,Cma1,...); single: coefficients (CD,Cma)")
+    p.add_argument("--parameters", type=name_list, help="multiple: comma-separated weights (CD0,Cma1,...) or 'determined' "
+                   "(the weights the data determine against their prior; every other one held with its prior sd "
+                   "carried into the bounds, listed under 'held' in estimates.json); single: coefficients (CD,Cma)")
     p.add_argument("--no-clean", dest="clean", action="store_false",
                    help="fit spike and clipped samples as measured (default: blank them; docs/FAULTS.md)")
     p.add_argument("--correct-clock", dest="correct_clock", action="store_true",

@@ -43,11 +43,13 @@ from ..dynamics import INITIAL_STATE_NAMES
 from ..engine import RK4
 from ..errors import InputError, IntegrationError, Problem
 from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, x0_parameter
+from ..problem.determined import determined_weights
+from ..problem.priors import AeroPrior, aero_prior
 from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters
 from .derived import cna_curve, residuals_of, stability_along, trial_costs
 from .residuals import EnvelopePenalty, OutputError, fit_selected, flight_ranges, state_grid
 from .single import X0_HALF_WIDTH, SingleFit, resolve_bounds, x_scales
-from .uncertainty import DETERMINED, NOT_CONVERGED, aero_magnitudes, with_held, x0_magnitudes
+from .uncertainty import DETERMINED, NOT_CONVERGED, aero_magnitudes, with_consider, with_held, x0_magnitudes
 
 def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str], *, n_points: int = 25,
                     rcond: float = 1e-6) -> np.ndarray:
@@ -112,8 +114,12 @@ class MultipleFit:
 
     Parameters
     ----------
-    parameters : sequence of str, optional
+    parameters : sequence of str or "determined", optional
         Weights to fit (``"CD0"``, ``"Cma1"``, ...); default :func:`default_parameters`.
+        ``"determined"``: the weights the data determine against their prior
+        (:func:`bayesaero.problem.determined.determined_weights` at the single fits'
+        initial states and the nominal weights); the others are held and their prior
+        uncertainty enters the bounds (``consider``, default the campaign's prior then).
     solver : RK4
     single : SingleFit, optional
         Settings (fitted in place when not fitted yet) or a fitted instance of the single
@@ -137,6 +143,12 @@ class MultipleFit:
     launch_direction_sd_deg : float or None
         sd of the stated line of fire (:class:`~bayesaero.problem.launch.LaunchDirection`), deg;
         default :data:`~bayesaero.problem.launch.LAUNCH_DIRECTION_SD_DEG`.
+    consider : AeroPrior, "auto" or None
+        Prior of the weights whose uncertainty the bounds carry for every held weight (a
+        consider covariance, :func:`~bayesaero.fit.uncertainty.with_consider`): "auto" the
+        campaign's prior (:func:`bayesaero.problem.priors.aero_prior`), None none (the
+        bounds are then conditional on the held values). Default: "auto" with
+        ``parameters="determined"``, else None.
 
     Attributes
     ----------
@@ -166,6 +178,14 @@ class MultipleFit:
     n_rejected_ : int
         Proposals that could not be integrated (tumbling) and were rejected.
     single_ : SingleFit
+    held_ : dict
+        Held weight -> ``{"value", "source", "reason", "prior_sd", "prior_source"}``: every
+        weight of the tables that was not estimated, the value it was held at, where that
+        value came from and the prior sd the bounds consider (None without ``consider``).
+    determined_ : DeterminedWeights or None
+        The selection behind ``parameters="determined"``.
+    sd_noise_ : dict
+        Weight -> sd from the noise alone (before the consider covariance).
     notes_ : list of str
     """
 
@@ -173,7 +193,8 @@ class MultipleFit:
                  x0: Mapping[str, Mapping[str, float]] | None = None, start: Mapping[str, float] | None = None,
                  bounds: Mapping[str, tuple[float, float]] | None = None, envelope: bool = True, max_nfev: int = 100,
                  x_scale: str | np.ndarray = "magnitude", sparse: bool = False, rcond: float = 1e-9,
-                 max_relative_sd: float = 1.0, launch_direction_sd_deg: float | None = LAUNCH_DIRECTION_SD_DEG):
+                 max_relative_sd: float = 1.0, launch_direction_sd_deg: float | None = LAUNCH_DIRECTION_SD_DEG,
+                 consider: AeroPrior | str | None = None):
         self.parameters = parameters
         self.solver = solver
         self.single = single
@@ -187,10 +208,19 @@ class MultipleFit:
         self.rcond = rcond
         self.max_relative_sd = max_relative_sd
         self.launch_direction_sd_deg = launch_direction_sd_deg
+        self.consider = consider
 
     def _check(self, campaign: Campaign) -> list[str]:
         vehicle = campaign.vehicle
-        names = check_parameters(list(self.parameters), vehicle) if self.parameters is not None else default_parameters(vehicle)
+        if isinstance(self.parameters, str) and self.parameters == "determined":
+            names = list(vehicle.aero.parameter_names)  # the candidates; chosen once the single fits are known
+        elif isinstance(self.parameters, str):
+            raise InputError(Problem("parameters", f"must be a list of weights or 'determined', got {self.parameters!r}"))
+        else:
+            names = (check_parameters(list(self.parameters), vehicle) if self.parameters is not None
+                     else default_parameters(vehicle))
+        if isinstance(self.consider, str) and self.consider != "auto":
+            raise InputError(Problem("consider", f"must be an AeroPrior, 'auto' or None, got {self.consider!r}"))
         problems = []
         for k in (self.start or {}):
             if k not in vehicle.aero.parameter_names:
@@ -222,6 +252,16 @@ class MultipleFit:
         notes: list[str] = []
         data = [single.results_[tid].data for tid in campaign.trials]
         aero = vehicle.aero
+        launch = ({tid: LaunchDirection.of_trial(campaign.trials[tid], self.launch_direction_sd_deg) for tid in campaign.trials}
+                  if self.launch_direction_sd_deg else {})
+        determined = self.parameters == "determined"
+        consider = self.consider if self.consider is not None else ("auto" if determined else None)
+        prior = aero_prior(campaign) if consider == "auto" else consider
+        self.determined_ = None
+        if determined:
+            self.determined_ = determined_weights(data, aero, {t: single.results_[t].x0 for t in campaign.trials},
+                                                  prior, launch=launch, solver=self.solver)
+            free = list(self.determined_.free)
         def with_start(base: np.ndarray) -> np.ndarray:
             """``base`` weights with the user's ``start`` values put in."""
             out = base.copy()
@@ -237,8 +277,6 @@ class MultipleFit:
         mrange, at_max = flight_ranges({t: r.solution for t, r in single.results_.items()})
         penalties = [EnvelopePenalty.on_grid(e, (max(mrange[0] - 0.05, 0.0), mrange[1] + 0.05), 1.1 * at_max)
                      for c, e in envelope.items() if any(split_parameter_name(n)[0] == c for n in free)]
-        launch = ({tid: LaunchDirection.of_trial(campaign.trials[tid], self.launch_direction_sd_deg) for tid in campaign.trials}
-                  if self.launch_direction_sd_deg else {})
         start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
         for p in penalties:
             c = p.values(start_aero, values)
@@ -281,7 +319,19 @@ class MultipleFit:
         vals, x0_fit = problem.unpack(m.theta)
         fitted = aero.with_values(dict(zip(aero.parameter_names, vals)))
         all_names = list(free) + [x0_parameter(tid, n) for tid in campaign.trials for n in INITIAL_STATE_NAMES]
-        unc = with_held(sel.uncertainty, sel.held, all_names, dict(zip(aero.parameter_names, vals)))
+        base_unc = sel.uncertainty
+        held_weights = [n for n in aero.parameter_names
+                        if n not in base_unc.names or not np.isfinite(base_unc.sd[base_unc.names.index(n)])]
+        self.sd_noise_ = {}
+        if prior is not None and held_weights:
+            k = problem.n_information_rows
+            held_problem = OutputError(sel.data, fitted, held_weights, x0_fit, x0_free=(), launch=launch)
+            J_held = held_problem.evaluate(held_problem.pack(), raise_on_failure=True).jacobian[:k]
+            base_unc, sd_noise = with_consider(base_unc, m.evaluation.jacobian[:k], J_held,
+                                               prior.subset(tuple(held_weights)).cov, held_weights)
+            self.sd_noise_ = {n: (float(v) if np.isfinite(v) else None) for n, v in zip(base_unc.names, sd_noise)
+                              if n in aero.parameter_names}
+        unc = with_held(base_unc, sel.held, all_names, dict(zip(aero.parameter_names, vals)))
         ev = problem.evaluate(m.theta, sensitivities=False, state_time={d.trial_id: state_grid(d.case) for d in sel.data})
         self.parameters_ = list(free)
         self.aero_ = fitted
@@ -329,8 +379,34 @@ class MultipleFit:
             if e["active"]:
                 notes.append(f"envelope of {e['coefficient']} is active (range on the grid {e['min_on_grid']:.3g} ... "
                              f"{e['max_on_grid']:.3g})")
+        self.held_ = self._held(campaign, sel.held, fitted, prior, free)
         self.notes_ = notes
         return self
+
+    def _held(self, campaign: Campaign, held_in_fit: Mapping[str, str], fitted: AeroDescription,
+              prior: AeroPrior | None, free: Sequence[str]) -> dict[str, dict[str, Any]]:
+        """Every weight not estimated: its value, where it came from, why, the prior sd considered."""
+        vehicle = campaign.vehicle
+        sds = dict(zip(prior.names, prior.sd)) if prior is not None else {}
+        sources = dict(prior.sources) if prior is not None else {}
+        where = str(vehicle.path or vehicle.name)
+        out = {}
+        for n in vehicle.aero.parameter_names:
+            if n in free and n not in held_in_fit:
+                continue
+            if n in held_in_fit:
+                reason, source = f"held by the fit: {held_in_fit[n]}", "start of the fit"
+            elif self.determined_ is not None and n in self.determined_.held:
+                reason, source = f"not determined by the data: {self.determined_.held[n]}", f"nominal value, {where}"
+            else:
+                reason = ("not in --parameters" if self.parameters is not None else
+                          "not among the default weights (the vehicle's [fit] parameters or its Mach terms)")
+                source = f"nominal value, {where}"
+            if self.start and n in self.start and n not in held_in_fit:
+                source = "start given by the user"
+            out[n] = {"value": float(fitted.values[n]), "source": source, "reason": reason,
+                      "prior_sd": float(sds[n]) if n in sds else None, "prior_source": sources.get(n)}
+        return out
 
     def entry(self, name: str) -> dict[str, Any]:
         """``{"estimate", "sd", "status"}`` of a weight or ``<trial>.<x0 name>``.
@@ -338,6 +414,8 @@ class MultipleFit:
         When the optimizer did not converge, "determined" reads "not converged".
         """
         e = dict(self.uncertainty_.entry(name))
+        if name in getattr(self, "sd_noise_", {}):
+            e["sd_noise"] = self.sd_noise_[name]
         if not self.converged_ and e.get("status") == DETERMINED:
             e["status"] = NOT_CONVERGED
         return e

@@ -297,11 +297,7 @@ class OutputError:
             res += [r_v, r_m]
             if sensitivities:
                 # [aerodynamic parameters (through A) | this trial's free x0]
-                dv = s.d_velocity
-                dm = s.d_magnetometer[mask]
-                J_v = -np.hstack([dv[:, 9:] @ self.layout.A, dv[:, self.layout.x0_index[tid]]]) / d.sigma_radar
-                J_m = -np.hstack([dm[:, 9:] @ self.layout.A, dm[:, self.layout.x0_index[tid]]]) / d.sigma_magnetometer
-                rows.append((np.vstack([J_v, J_m]), self.layout.offsets[tid]))
+                rows.append((d.weighted_jacobian(s, self.layout.A, self.layout.x0_index[tid]), self.layout.offsets[tid]))
         for tid, prior in self.launch.items():
             r_l, J_l = prior.residual_and_jacobian(x0[tid])
             res.append(r_l)

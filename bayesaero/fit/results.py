@@ -9,7 +9,9 @@ mean Mach number (the correlation is block-diagonal over ``<trial>.<name>``).
 ``cost`` per trial: ``radar_per_sample`` is the thesis's ``J_i / N_i`` (tables 4.1-4.2,
 (m/s)^2), ``magnetometer_per_sample`` the same on the magnetometer ((unit)^2), and the
 ``*_chi2_per_sample`` values the same in sigma units. Further keys: ``fixed`` (weights
-not fitted, at their values), ``envelope``, ``derived`` (CNa), ``notes``, ``iterations``
+not fitted, at their values), ``held`` (each of them with its value, where that value
+came from, why it was held and the prior sd its bounds consider), ``determined`` (the
+data-determined selection of ``--parameters determined``), ``envelope``, ``derived`` (CNa), ``notes``, ``iterations``
 and ``provenance`` (command, package versions, seed, time: :mod:`bayesaero.provenance`).
 
 Beside it :func:`fit_campaign` writes ``predictions/`` (a campaign folder of the fitted
@@ -121,7 +123,8 @@ def multiple_document(fit, campaign: Campaign, command: str | None = None) -> di
                                        "pair's mean Mach number along the multiple fit's Cma"}}
     return clean_json({
         "schema": SCHEMA, "strategy": "multiple", "campaign": campaign.name, "vehicle": campaign.vehicle.name,
-        "parameters": {n: fit.entry(n) for n in fit.parameters_}, "fixed": fixed, "trials": trials,
+        "parameters": {n: fit.entry(n) for n in fit.parameters_}, "fixed": fixed, "held": fit.held_,
+        "determined": fit.determined_.to_dict() if fit.determined_ is not None else None, "trials": trials,
         "correlation": _correlation(fit.uncertainty_),
         "noise": {t: _noise(d) for t, d in fit.data_.items()}, "cost": fit.cost_, "JN": fit.JN_,
         "converged": fit.converged_, "message": fit.message_, "iterations": fit.n_iterations_, "nfev": fit.nfev_,
@@ -131,9 +134,9 @@ def multiple_document(fit, campaign: Campaign, command: str | None = None) -> di
     })
 
 
-def _parameter_list(parameters: str | Sequence[str] | None) -> list[str] | None:
-    if parameters is None:
-        return None
+def _parameter_list(parameters: str | Sequence[str] | None) -> list[str] | str | None:
+    if parameters is None or parameters == "determined":
+        return parameters
     if isinstance(parameters, str):
         return [p.strip() for p in parameters.split(",") if p.strip()]
     return list(parameters)
@@ -157,8 +160,9 @@ def fit_campaign(campaign_path_or_campaign: str | os.PathLike | Campaign, strate
     out_dir : path
         Created when missing.
     parameters : str or sequence, optional
-        Multiple fit: weights (``"CD0,CD1,Cma0"``); single fit: coefficients
-        (``"CD,Cma,Cmq"``). Default: see :class:`~bayesaero.fit.multiple.MultipleFit`
+        Multiple fit: weights (``"CD0,CD1,Cma0"``) or ``"determined"`` (the weights the
+        data determine against their prior, the others held with their prior sd in the
+        bounds); single fit: coefficients (``"CD,Cma,Cmq"``). Default: see :class:`~bayesaero.fit.multiple.MultipleFit`
         and :class:`~bayesaero.fit.single.SingleFit`.
     solver : RK4, optional
     options : mapping, optional
@@ -193,6 +197,9 @@ def fit_campaign(campaign_path_or_campaign: str | os.PathLike | Campaign, strate
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if strategy == "single":
+        if names == "determined":
+            raise InputError(Problem("--parameters", "'determined' selects weights of the multiple fit; the single "
+                                     "fit takes coefficients (CD,Cma,...)", key="parameters"))
         fit = SingleFit(names, **kw).fit(campaign)
         doc = single_document(fit, campaign, command)
         solutions = {t: r.solution for t, r in fit.results_.items()}

@@ -281,6 +281,53 @@ def with_held(unc: Uncertainty, held: Mapping[str, str], names: Sequence[str], h
                        unc.chi2, unc.dof, note)
 
 
+def with_consider(unc: Uncertainty, J_fitted: np.ndarray, J_held: np.ndarray, held_cov: np.ndarray,
+                  held_names: Sequence[str]) -> tuple[Uncertainty, np.ndarray]:
+    """The bounds ``unc`` widened by the uncertainty of weights held at assumed values (a consider covariance).
+
+    A least-squares estimate with held weights ``h`` moves with them: linearised at the
+    optimum, ``d theta / d h = -(J^T J)^-1 J^T J_h``, so an error of the held values with
+    covariance ``P_h`` (their prior) adds ``S P_h S^T`` with ``S = C J^T J_h`` to the
+    covariance ``C`` of the fitted parameters (Tapley, Schutz & Born, *Statistical Orbit
+    Determination*, 2004, sec. 6.2). Only the determined parameters (finite rows of
+    ``unc.covariance``) are widened; the not-determined stay without a bound.
+
+    Parameters
+    ----------
+    unc : Uncertainty
+        Cramer-Rao bounds over ``unc.names`` (fitted weights and initial states).
+    J_fitted : ndarray (m, n)
+        Weighted Jacobian of the information rows in the columns ``unc.names``.
+    J_held : ndarray (m, h)
+        The same rows against the held weights.
+    held_cov : ndarray (h, h)
+        Covariance of the held values (their prior).
+    held_names : sequence of str
+
+    Returns
+    -------
+    (Uncertainty, ndarray)
+        The widened bounds (``note`` says which held weights they consider) and the
+        noise-only sds (``unc.sd``) for the report.
+    """
+    cov = unc.covariance.copy()
+    keep = np.where(np.isfinite(np.diag(cov)))[0]
+    if keep.size and len(held_names):
+        C = cov[np.ix_(keep, keep)]
+        S = C @ (np.asarray(J_fitted, float)[:, keep].T @ np.asarray(J_held, float))
+        cov[np.ix_(keep, keep)] = C + S @ np.asarray(held_cov, float) @ S.T
+    sd = np.sqrt(np.diag(cov))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    sd = np.where(unc.determined, sd, np.nan)
+    note = (f"bounds include the prior uncertainty of the held weights {', '.join(held_names)} (consider covariance)"
+            if len(held_names) else unc.note)
+    if unc.note and len(held_names):
+        note = unc.note + "; " + note
+    return (Uncertainty(unc.names, unc.estimate, sd, cov, corr, unc.status, unc.reasons, unc.singular_values,
+                        unc.collinearity_index, unc.chi2, unc.dof, note), unc.sd.copy())
+
+
 def coefficient_sd(gradient: np.ndarray, covariance: np.ndarray) -> float:
     """sd of a linear function of the parameters, ``sqrt(g^T C g)`` (delta method)."""
     g = np.asarray(gradient, float)
@@ -299,4 +346,4 @@ def term_gradient(aero: AeroDescription, names: Sequence[str], coefficient: str,
 
 
 __all__ = ["DETERMINED", "NOT_DETERMINED", "Uncertainty", "aero_magnitudes", "coefficient_sd", "cramer_rao",
-           "term_gradient", "with_held", "x0_magnitudes"]
+           "term_gradient", "with_consider", "with_held", "x0_magnitudes"]

@@ -102,6 +102,22 @@ class TrialData:
         """``(sigma_radar, sigma_magnetometer)``."""
         return self.sigma_radar, self.sigma_magnetometer
 
+    def weighted_jacobian(self, solution: Any, A: np.ndarray, x0_index: np.ndarray) -> np.ndarray:
+        """Jacobian of this trial's residuals in sigma units, ``(data - model) / sigma``.
+
+        Rows: the radar samples, then the present magnetometer channel samples (the rows
+        of the output-error residual). Columns: the aerodynamic parameters mapped by ``A``
+        (``d weights / d parameters``, :attr:`ParameterLayout.A`), then the initial states
+        ``x0_index`` of this trial. ``solution`` is the engine's solution of this trial
+        with forward sensitivities (``d_velocity``, ``d_magnetometer``).
+        """
+        mask = self.magnetometer_mask
+        dv = solution.d_velocity
+        dm = solution.d_magnetometer[mask]
+        J_v = -np.hstack([dv[:, 9:] @ A, dv[:, x0_index]]) / self.sigma_radar
+        J_m = -np.hstack([dm[:, 9:] @ A, dm[:, x0_index]]) / self.sigma_magnetometer
+        return np.vstack([J_v, J_m])
+
     def with_noise(self, sigma_radar: float, sigma_magnetometer: float) -> "TrialData":
         return replace(self, sigma_radar=float(sigma_radar), sigma_magnetometer=float(sigma_magnetometer))
 

@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -143,6 +143,9 @@ class CampaignModel:
         Gun elevation and azimuth per trial, rad.
     nominal_sigma : ndarray (n_trial, 4)
         Known or default noise scales (radar m/s, magnetometer per axis).
+    held_sources : dict
+        Weight not sampled -> where its held value comes from (``fixed``, the start fit's
+        estimate or what that fit held it at, the vehicle file's nominal value).
     """
 
     pymc_model: pm.Model
@@ -169,6 +172,7 @@ class CampaignModel:
     tau_scale: dict[str, float]
     launch_direction: np.ndarray
     nominal_sigma: np.ndarray
+    held_sources: dict[str, str] = field(default_factory=dict)
 
     @property
     def free_index(self) -> list[int]:
@@ -518,4 +522,26 @@ def build_model(
         aero_prior=prior, x0_priors=tuple(xps), trials=tuple(trials), op=op,
         sigma=None if estimate_noise else nominal_sigma, envelopes=tuple(envs), hierarchy=hier,
         hierarchy_basis=bases, tau_scale=tau_scale, launch_direction=gun, nominal_sigma=nominal_sigma,
-        mass_property_names=set_names, start_source=source, likelihood=likelihood)
+        mass_property_names=set_names, start_source=source, likelihood=likelihood,
+        held_sources=_held_sources(vehicle, free, fixed, est))
+
+
+def _held_sources(vehicle: Vehicle, free: Sequence[str], fixed: Mapping[str, float] | None,
+                  est: Mapping[str, Any] | None) -> dict[str, str]:
+    """Where the value of every weight that is not sampled comes from."""
+    fit_params = (est or {}).get("parameters") or {}
+    fit_held = (est or {}).get("held") or {}
+    where = str(vehicle.path or vehicle.name)
+    out = {}
+    for n in vehicle.aero.parameter_names:
+        if n in free:
+            continue
+        if fixed and n in fixed:
+            out[n] = "given (fixed)"
+        elif n in fit_params:
+            out[n] = "estimate of the least-squares start fit (init)"
+        elif isinstance(fit_held.get(n), Mapping) and fit_held[n].get("source"):
+            out[n] = f"held by the start fit: {fit_held[n]['source']}"
+        else:
+            out[n] = f"nominal value, {where}"
+    return out

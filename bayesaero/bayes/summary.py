@@ -104,7 +104,10 @@ def estimates(campaign_model: CampaignModel, tree: xr.DataTree, *,
         }
     machs = sorted({round(tr["mach_mean"], 1) for tr in trials.values()})
     cna = normal_force_slope(cm.aero, a, machs)
-    out = {"strategy": "bayes", "parameters": params, "trials": trials, "hierarchy": hierarchy, "CNa": cna,
+    held = {n: {"value": cm.fixed[n], "source": cm.held_sources.get(n, "start value"),
+                "reason": "not sampled (outside the sampled set: --parameters, or the default set)"}
+            for n in cm.parameter_names if n not in cm.free}
+    out = {"strategy": "bayes", "parameters": params, "held": held, "trials": trials, "hierarchy": hierarchy, "CNa": cna,
            "correlation": {"names": list(cm.free), "matrix": np.round(corr, 6).tolist()},
            "noise": noise, "start": cm.start_source, "likelihood": cm.likelihood}
     if diagnostics is not None:

@@ -99,3 +99,16 @@ def test_default_free_set_is_the_fits_and_all_samples_every_weight(campaign):
     assert set(cm.fixed) == set(campaign.vehicle.aero.parameter_names) - set(cm.free)
     cm = build_model(campaign, free="all", hierarchical=False)
     assert cm.free == campaign.vehicle.aero.parameter_names and not cm.fixed
+
+
+def test_every_held_weight_says_where_its_value_comes_from(campaign):
+    """Issue 12, item 1: a weight the sampler does not sample is listed with its source."""
+    vehicle = campaign.vehicle
+    init = {"parameters": {"CD0": {"estimate": 1.31, "sd": 0.01}},
+            "held": {"CD1": {"value": -0.4, "source": "nominal value, the vehicle file"}}}
+    cm = build_model(campaign, hierarchical=False, free=["CD0", "Cma0"], fixed={"CD2": 0.05}, init=init)
+    src = cm.held_sources
+    assert set(src) == set(vehicle.aero.parameter_names) - {"CD0", "Cma0"}
+    assert src["CD2"] == "given (fixed)"
+    assert src["CD1"] == "held by the start fit: nominal value, the vehicle file"
+    assert src["Cmq0"] == f"nominal value, {vehicle.path or vehicle.name}"

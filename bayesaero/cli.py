@@ -315,26 +315,25 @@ def seed_int(text: str) -> int:
     return _integer(text, 0, f"an integer from 0 to {MAX_SEED}", MAX_SEED)
 
 
-def nonnegative_float(text: str) -> float:
-    """A finite number >= 0 (--progress-every, seconds)."""
+def _number(text: str, low: float, what: str) -> float:
+    """A finite float >= ``low`` (argparse type helper; ``what`` says the rule)."""
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not math.isfinite(value) or value < 0.0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    if not math.isfinite(value) or value < low:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
     return value
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite number >= 0 (--progress-every, seconds)."""
+    return _number(text, 0.0, "a finite number >= 0")
 
 
 def gamma_bound(text: str) -> float:
     """A collinearity bound: a finite number >= 1 (gamma_K is never below 1)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value) or value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 1 (a collinearity index is at least 1), got {text!r}")
-    return value
+    return _number(text, 1.0, "a finite number >= 1 (a collinearity index is at least 1)")
 
 
 def name_list(text: str) -> str:

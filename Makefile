@@ -22,7 +22,7 @@ demo: $(STAMP)
 # The import contracts of pyproject.toml (docs/ARCHITECTURE.md) first: a wrong import fails fast.
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=25
 
 # Everything but the long end-to-end runs (tests marked slow: posteriors, the demo, notebooks).
 test-fast: $(STAMP)

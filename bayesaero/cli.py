@@ -254,6 +254,60 @@ def cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .parallel import check_scheduler
+    from .pipeline import close_run, open_run, run_calibrate_job
+    from .simulate import builtin_plan_path, load_plan
+
+    if (args.plan is None) == (args.builtin is None):
+        raise InputError(Problem("command line", "give either a PLAN.toml or --builtin NAME"))
+    plan_path = builtin_plan_path(args.builtin) if args.builtin else args.plan
+    plan = load_plan(plan_path)  # bad plans are refused before --out is touched
+    check_scheduler(args.scheduler)
+    free = _names(args.parameters)
+    if free is not None:
+        from .vehicle import check_parameters
+
+        check_parameters(free, plan.vehicle)
+    # --replicates, --scheduler and --workers are left out: replicate i is the same on any
+    # scheduler, and a larger --replicates on the same --out reuses every finished one.
+    settings = {"plan": Path(plan_path), "method": args.method, "draws": args.draws, "tune": args.tune,
+                "chains": args.chains, "noise_only": args.noise_only, "seed": args.seed, "parameters": free,
+                "prior_scale": args.prior_scale, "wrong_noise_scale": args.wrong_noise_scale,
+                "wrong_prior_shift": args.wrong_prior_shift}
+    out = Path(args.out)
+    command = _command(args)
+    state = open_run(out, "calibrate", settings, force=args.force, command=command, seed=args.seed)
+    if state == "complete":
+        try:
+            doc = json.loads((out / "calibration.json").read_text())
+        except (OSError, ValueError):
+            doc = {}
+        if doc.get("n_replicates") == args.replicates and not any(
+                f.get("kind") == "infrastructure" for f in doc.get("failures", {}).values()):
+            print(f"{out}: this calibrate run is complete (nothing to do; --force to run it again)")
+            return 0 if doc.get("verdict") == "calibrated" else EXIT_NUMERICAL
+        open_run(out, "calibrate", settings, command=command, seed=args.seed)  # marks it running again
+    elif state == "resume":
+        print(f"{out}: resuming (finished replicates reused)", file=sys.stderr)
+    doc = run_calibrate_job(plan, out, replicates=args.replicates, seed=args.seed, command=command,
+                            method=args.method, draws=args.draws, tune=args.tune, chains=args.chains,
+                            noise_only=args.noise_only, scheduler=args.scheduler, workers=args.workers,
+                            free=free, prior_scale=args.prior_scale, noise_scale=args.wrong_noise_scale,
+                            prior_shift_sd=args.wrong_prior_shift)
+    close_run(out)
+    for k, c in doc["pooled"].items():
+        if c.get("rate") is not None:
+            print(f"pooled 90 % coverage of the {k.replace('_', ' ')}: {c['rate']:.3f} "
+                  f"(binomial 95 % band [{c['band'][0]:.3f}, {c['band'][1]:.3f}])")
+    for key, f in doc["failures"].items():
+        print(f"failed: {key}: {f['reason']}", file=sys.stderr)
+    print(f"{doc['n_done']} of {doc['n_replicates']} replicates finished, {doc['n_failed']} failed; verdict: "
+          f"{doc['verdict']}" + "".join(f"\n  {r}" for r in doc["reasons"]))
+    print(f"wrote {out / 'calibration.json'} and {out / 'report.html'}")
+    return 0 if doc["verdict"] == "calibrated" else EXIT_NUMERICAL
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from .report.document import write_report
 
@@ -415,6 +469,64 @@ def _design_parser(sub) -> None:
     p.set_defaults(func=cmd_design)
 
 
+def _calibrate_parser(sub) -> None:
+    """``bayesaero calibrate``: simulation-based calibration of the Bayesian multiple fit."""
+
+    def positive_number(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and 0 < value < 100):
+            raise argparse.ArgumentTypeError(f"must be a number above 0 and below 100, got {text!r}")
+        return value
+
+    def finite_number(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and abs(value) < 100):
+            raise argparse.ArgumentTypeError(f"must be a finite number (in sds, below 100), got {text!r}")
+        return value
+
+    from .vehicle import builtin_plans
+
+    p = sub.add_parser("calibrate", help="simulation-based calibration: do the posterior's intervals hold the truth?",
+                       description="Draw truths from the model's priors, simulate the plan's trials with each, estimate "
+                                   "every replicate as `bayesaero sample` would (data check, least-squares start, "
+                                   "Laplace or NUTS) and check that the truths' ranks among the posterior draws are "
+                                   "uniform and the 50 %% / 90 %% intervals cover (docs/BAYES.md). Writes "
+                                   "calibration.json, report.html and figures; runs on Dask; interrupted runs resume. "
+                                   "Exit status 3 when the check finds the method miscalibrated.")
+    p.add_argument("plan", nargs="?", type=existing_file, help="plan file (TOML)")
+    p.add_argument("--builtin", choices=list(builtin_plans()), metavar="NAME", help="a built-in plan (as simulate)")
+    p.add_argument("--replicates", type=positive_int, required=True, help="simulated campaigns (400 for the check "
+                                                                           "of issue 13)")
+    p.add_argument("--method", choices=["laplace", "nuts"], default="laplace")
+    p.add_argument("--draws", type=lambda t: _integer(t, 2, "an integer >= 2"), default=200,
+                   help="posterior draws (Laplace: in all; NUTS: per chain), default 200")
+    p.add_argument("--tune", type=nonnegative_int, default=200, help="NUTS tuning steps per chain (default 200)")
+    p.add_argument("--chains", type=positive_int, default=2, help="NUTS chains, sampled one after the other (default 2)")
+    p.add_argument("--noise-only", dest="noise_only", action="store_true",
+                   help="keep the plan's truth and draw only new noise (coverage at one truth)")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--parameters", type=name_list, help="comma-separated free weights (default: the fit's set)")
+    p.add_argument("--prior-scale", dest="prior_scale", type=positive_number, default=1.0,
+                   help="aerodynamic prior sds times this, for truths and model alike (default 1: the model of "
+                        "`bayesaero sample`)")
+    p.add_argument("--wrong-noise-scale", dest="wrong_noise_scale", type=positive_number, default=1.0,
+                   help="a deliberately wrong model: it is told this times the simulated noise (0.5: understated 2x)")
+    p.add_argument("--wrong-prior-shift", dest="wrong_prior_shift", type=finite_number, default=0.0,
+                   help="a deliberately wrong prior: truths drawn with every free weight's prior mean moved by this "
+                        "many sds")
+    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
+                                                        "or the address of a running Dask scheduler")
+    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    _output_options(p)
+    p.set_defaults(func=cmd_calibrate)
+
+
 def _report_parser(sub) -> None:
     p = sub.add_parser("report", help="one self-contained report.html (and PDF) of results folders",
                        description="Turn results folders of one campaign (fit, identifiability, sample, sensitivity; "
@@ -538,6 +650,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sensitivity)
 
     _design_parser(sub)
+    _calibrate_parser(sub)
 
     p = sub.add_parser("demo", help="the main job on the built-in Basic Finner campaign",
                        description="Simulate the built-in Basic Finner campaign, predict it, write plots, "

@@ -77,7 +77,8 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
         ("the whole report: campaign, flights, coefficients, identifiability, diagnostics", "report.html")]))
     yield (f"posterior {'converged' if diag['converged'] else 'NOT converged: ' + '; '.join(diag['problems'])} "
            f"(R-hat <= {diag['max_rhat']:.3f}, {100 * diag['divergence_fraction']:.2f} % divergent); "
-           f"90 % intervals hold the truth for {sum(cover.values())} of {len(cover)} weights; CNa {cna} "
+           f"on this noise draw 90 % intervals hold the truth for {sum(cover.values())} of {len(cover)} weights "
+           f"(coverage is judged over simulated campaigns: bayesaero calibrate); CNa {cna} "
            f"-> {out / 'posterior'}")
     from .report.document import write_report
 

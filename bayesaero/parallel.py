@@ -505,7 +505,11 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
         n = max(1, min(n, len(todo)))
         # Worker logs are silenced: a task's failure comes back as its result (with the
         # traceback), and closing the cluster makes workers log lost heartbeats.
+        # The scheduler's HTTP server (metrics) starts even without a dashboard, by default on
+        # port 8787: with another cluster on the machine it warns and moves, and the warning is
+        # an error under the tests' filterwarnings. A free port (":0") avoids both.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},
                                silence_logs=logging.CRITICAL)
         client = Client(cluster)
         setup = WorkerSetup(bayesaero_cache=str(cache_dir()), warm=False)

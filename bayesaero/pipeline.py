@@ -342,6 +342,29 @@ def run_design_job(campaign: Campaign | str | os.PathLike, candidates: str | os.
     return doc
 
 
+def run_calibrate_job(plan: Any, out_dir: str | os.PathLike, *, replicates: int, seed: int = 0,
+                      command: str | None = None, plots: bool = True, **kwargs: Any) -> dict:
+    """Back end of ``bayesaero calibrate``: :func:`bayesaero.calibrate.run_calibration`, then its page.
+
+    ``calibration.json`` and the replicate files are written before the figures
+    (``ecdf_*.png``, ``ranks_*.png``) and ``report.html``, so a failing figure never loses
+    a result; ``kwargs`` go to ``run_calibration``.
+    """
+    from .calibrate import run_calibration
+    from .provenance import provenance
+
+    doc = run_calibration(plan, out_dir, replicates=replicates, seed=seed,
+                          provenance=provenance(command, seed), **kwargs)
+    if plots:
+        from .report.calibration import write_calibration_report
+
+        try:
+            write_calibration_report(doc, Path(out_dir))
+        except Exception as exc:  # noqa: BLE001 - the results are written; a figure never ends the run
+            print(f"warning: calibration figures not drawn: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return doc
+
+
 def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.PathLike, out_dir: str | os.PathLike, *,
                     cores: int | None = None, command: str | None = None, plots: bool = True,
                     progress=None) -> dict:

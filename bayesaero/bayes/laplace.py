@@ -51,7 +51,7 @@ def _ravel(pymc_model: pm.Model):
 
 
 def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
-                 max_iter: int = 500) -> xr.DataTree:
+                 max_iter: int = 500, mode: str | None = None) -> xr.DataTree:
     """Laplace approximation of any PyMC model: its free variables and deterministics.
 
     Parameters
@@ -65,6 +65,12 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         (whitened: unit scale).
     max_iter : int
         L-BFGS-B iterations.
+    mode : str, optional
+        PyTensor compilation mode of the density, its gradient and the deterministics
+        (default PyTensor's, which compiles them with numba: tens of seconds per model).
+        ``"FAST_COMPILE"`` compiles nothing and evaluates the graph in Python (the engine
+        Op runs its once-compiled kernel either way): the mode for many small models,
+        such as calibration replicates, where compiling would cost more than evaluating.
 
     Returns
     -------
@@ -82,8 +88,9 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
 
     t0 = time.perf_counter()
     point, ravel, unravel = _ravel(pymc_model)
-    logp = pymc_model.compile_logp()
-    dlogp = pymc_model.compile_dlogp()
+    compile_kw = {} if mode is None else {"mode": mode}
+    logp = pymc_model.compile_logp(**compile_kw)
+    dlogp = pymc_model.compile_dlogp(**compile_kw)
     n_grad = 0
 
     def f(x):
@@ -123,7 +130,8 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
             keep.append(v)
     import pytensor
 
-    fn = pytensor.function(pymc_model.value_vars, pymc_model.replace_rvs_by_values(keep), on_unused_input="ignore")
+    fn = pytensor.function(pymc_model.value_vars, pymc_model.replace_rvs_by_values(keep), on_unused_input="ignore",
+                           **compile_kw)
     vals = []
     for s in samples:
         draw = unravel(s)
@@ -147,7 +155,7 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
 
 
 def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
-            max_iter: int = 500, prior_draws: int = 0) -> xr.DataTree:
+            max_iter: int = 500, prior_draws: int = 0, mode: str | None = None) -> xr.DataTree:
     """Laplace approximation of a campaign model built by :func:`~bayesaero.bayes.build_model`.
 
     :func:`laplace_pymc` of its PyMC model, with the pooling scales drawn from their
@@ -157,7 +165,7 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     Parameters
     ----------
     campaign_model : CampaignModel
-    draws, seed, fd_step, max_iter
+    draws, seed, fd_step, max_iter, mode
         As :func:`laplace_pymc`.
     prior_draws : int
         Also this many draws of the weights and initial states from their priors (group
@@ -168,7 +176,8 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     xarray.DataTree
         :func:`laplace_pymc`'s tree, the posterior with ``tau_<p>``, and ``prior`` when asked.
     """
-    tree = laplace_pymc(campaign_model.pymc_model, draws=draws, seed=seed, fd_step=fd_step, max_iter=max_iter)
+    tree = laplace_pymc(campaign_model.pymc_model, draws=draws, seed=seed, fd_step=fd_step, max_iter=max_iter,
+                        mode=mode)
     groups = {name: tree[name].to_dataset() for name in tree.children}
     groups["posterior"] = with_pooling_scales(campaign_model, groups["posterior"], seed)
     if prior_draws:

@@ -73,8 +73,10 @@ if TYPE_CHECKING:
 
 #: Revision of the model's formulas, part of every chain checkpoint's fingerprint: raise it
 #: when a change of this module changes the density, so that no chain of the old model is
-#: resumed. 2: the pooling scale integrated out (Student-t deviations).
-MODEL_REVISION = 2
+#: resumed. 2: the pooling scale integrated out (Student-t deviations). 3: the pooling
+#: scale's prior relative to the nominal weight (it followed the start point, so the
+#: prior moved with the data); ``x0_priors`` may be given.
+MODEL_REVISION = 3
 
 #: Coefficient weights that get per-model deviations in the hierarchy.
 HIERARCHICAL_PARAMETERS: tuple[str, ...] = ("Cma0", "Cmq0")
@@ -289,6 +291,7 @@ def build_model(
     nu: float = 4.0,
     envelope: bool = True,
     step_s: Mapping[str, float] | None = None,
+    x0_priors: Sequence[StatePrior] | None = None,
 ) -> CampaignModel:
     """The Bayesian multiple fit of a campaign: its PyMC model and the decisions behind it.
 
@@ -327,6 +330,12 @@ def build_model(
         Impose the vehicle's ``[envelope.*]`` tables as smooth constraints.
     step_s : mapping trial -> step (s), optional
         Fixed integration steps (default: calibrated at the start point).
+    x0_priors : sequence of StatePrior, optional
+        One per trial (campaign order): the initial-state priors to use instead of the
+        range-knowledge rule :func:`~.priors.x0_prior` applied to this campaign's data.
+        Simulation-based calibration (:mod:`bayesaero.calibrate`) passes the rule's
+        result on a reference campaign, so that its truths and the model share one prior
+        that does not depend on the replicate's data.
 
     Returns
     -------
@@ -363,7 +372,14 @@ def build_model(
     if fixed:
         for k, v in fixed.items():
             values[names.index(k)] = float(v)
-    xps = [x0_prior(t, vehicle, aero) for t in trial_list]
+    # Data-free values: the pooling priors' scales are relative to these, not to the start.
+    nominal_values = values.copy()
+    if x0_priors is not None:
+        xps = list(x0_priors)
+        if len(xps) != len(trial_list):
+            raise ValueError(f"x0_priors: {len(xps)} priors for {len(trial_list)} trials")
+    else:
+        xps = [x0_prior(t, vehicle, aero) for t in trial_list]
     x0 = np.array([t.truth_x0 if t.truth_x0 is not None else p.mean for t, p in zip(trial_list, xps)])
     source = "nominal weights; trial truths where known, else range-knowledge prior means"
     if est is not None:
@@ -440,7 +456,9 @@ def build_model(
             j = names.index(n)
             hier[n] = tuple(m_idx.tolist())
             bases[n] = B
-            tau_scale[n] = TAU_RELATIVE * max(abs(values[j]), 1e-3)
+            # Relative to the nominal weight (module docstring): relative to the start, the
+            # least-squares estimate, the prior would depend on the data it is combined with.
+            tau_scale[n] = TAU_RELATIVE * max(abs(nominal_values[j]), 1e-3)
             for k in range(B.shape[1]):
                 extra.append((free.index(n), B[m_idx, k]))
                 extra_sd.append(tau_scale[n])

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import numba
 import numpy as np
@@ -54,40 +54,30 @@ def _c(a, dtype=float) -> np.ndarray:
     return np.ascontiguousarray(np.array(a, dtype=dtype))
 
 
-def make_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0):
-    """Compile-able kernel ``(values (n, n_a), x0 (n, 9), sigma (n, 4)) -> (ll, g_values, g_x0, g_sigma)``.
+#: The kernel body, compiled once per process (:func:`_generic_kernel`).
+_GENERIC: dict[str, Any] = {}
 
-    The trial data are packed into flat arrays with offsets and closed over (numba
-    freezes them as constants); slices are copied before the engine call so that the
-    engine's kernel is called with the array types it was compiled for.
+
+def _generic_kernel():
+    """The log-likelihood kernel with the packed trial data as arguments, compiled once per process.
+
+    Every campaign (every calibration replicate, every sweep variant) calls this one
+    compiled function; only :func:`make_kernel`'s thin closure for pytensor's numba
+    backend is compiled per campaign. Before, the whole body closed over each campaign's
+    data and was compiled anew for each (about 38 s per model on this machine), which
+    dominated a Laplace replicate of ``bayesaero calibrate``.
     """
+    if "kernel" in _GENERIC:
+        return _GENERIC["kernel"]
     integrate = codegen.kernels().integrate
-    n = len(trials)
-    active = _c(aero.parameter_index, np.int64)
-    n_a = active.shape[0]
-    mref = _c(aero.mach_ref)
-    abar = _c(aero.alpha_bar)
-    kc = _c([t.case.constants.vector() for t in trials])
-    H = _c([t.case.earth_field for t in trials])
-    A = _c([t.case.calibration_matrix for t in trials])
-    off = _c([t.case.calibration_offset for t in trials])
-    t0 = _c([t.case.t0 for t in trials])
-    h = _c([t.step_s for t in trials])
-    r_off = _c(np.cumsum([0] + [t.case.radar_time.size for t in trials]), np.int64)
-    m_off = _c(np.cumsum([0] + [t.case.magnetometer_time.size for t in trials]), np.int64)
-    tr = _c(np.concatenate([t.case.radar_time for t in trials]))
-    yr = _c(np.concatenate([t.radar for t in trials]))
-    tm = _c(np.concatenate([t.case.magnetometer_time for t in trials]))
-    ym = _c(np.concatenate([t.magnetometer.reshape(-1, 3) for t in trials]).reshape(-1, 3))
-    # Same domain limits as RK4.limits (V_min, beta_max, theta_max, cos(alpha_t max)).
-    min_speed = RK4().min_speed_fraction
-    max_angle = math.radians(85.0)
-    nu = float(nu)
-    n_p = N_X0 + n_a
     n_state = len(STATES)
 
     @numba.njit(cache=False)
-    def kernel(values, x0, sigma):
+    def generic(values, x0, sigma, active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym,
+                min_speed, max_angle, nu):
+        n = x0.shape[0]
+        n_a = active.shape[0]
+        n_p = N_X0 + n_a
         ll = np.empty(n)
         gv = np.zeros((n, n_a))
         gx = np.zeros((n, N_X0))
@@ -129,6 +119,62 @@ def make_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float
             for c in range(4):
                 gs[i, c] = dsig[c]
         return ll, gv, gx, gs
+
+    _GENERIC["kernel"] = generic
+    return generic
+
+
+def pack(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0) -> tuple:
+    """The trial data as the flat arrays (with offsets) and scalars the kernel takes after ``(values, x0, sigma)``.
+
+    Copies are writable and C-contiguous, so the kernel sees the same array types as the engine.
+    """
+    active = _c(aero.parameter_index, np.int64)
+    return (
+        active, _c(aero.mach_ref), _c(aero.alpha_bar), _c([t.case.constants.vector() for t in trials]),
+        _c([t.case.earth_field for t in trials]), _c([t.case.calibration_matrix for t in trials]),
+        _c([t.case.calibration_offset for t in trials]), _c([t.case.t0 for t in trials]),
+        _c([t.step_s for t in trials]),
+        _c(np.cumsum([0] + [t.case.radar_time.size for t in trials]), np.int64),
+        _c(np.cumsum([0] + [t.case.magnetometer_time.size for t in trials]), np.int64),
+        _c(np.concatenate([t.case.radar_time for t in trials])), _c(np.concatenate([t.radar for t in trials])),
+        _c(np.concatenate([t.case.magnetometer_time for t in trials])),
+        _c(np.concatenate([t.magnetometer.reshape(-1, 3) for t in trials]).reshape(-1, 3)),
+        # Same domain limits as RK4.limits (V_min, beta_max, theta_max, cos(alpha_t max)).
+        float(RK4().min_speed_fraction), float(math.radians(85.0)), float(nu),
+    )
+
+
+def python_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0):
+    """``(values (n, n_a), x0 (n, 9), sigma (n, 4)) -> (ll, g_values, g_x0, g_sigma)`` from Python.
+
+    Calls the once-compiled :func:`_generic_kernel` with this campaign's packed data: no
+    compilation per campaign.
+    """
+    generic = _generic_kernel()
+    data = pack(trials, aero, nu=nu)
+
+    def kernel(values, x0, sigma):
+        return generic(values, x0, sigma, *data)
+
+    return kernel
+
+
+def make_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0):
+    """Compile-able kernel ``(values (n, n_a), x0 (n, 9), sigma (n, 4)) -> (ll, g_values, g_x0, g_sigma)``.
+
+    For pytensor's numba backend (nutpie), which calls a jitted function of the three
+    inputs: a closure over the packed data (numba freezes them as constants) that calls
+    the once-compiled :func:`_generic_kernel`.
+    """
+    generic = _generic_kernel()
+    (active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym, min_speed, max_angle,
+     nu_) = pack(trials, aero, nu=nu)
+
+    @numba.njit(cache=False)
+    def kernel(values, x0, sigma):
+        return generic(values, x0, sigma, active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym,
+                       min_speed, max_angle, nu_)
 
     return kernel
 
@@ -172,13 +218,21 @@ class CampaignLogLik(Op):
             hsh.update(repr((t.case.id, t.case.t0, t.step_s)).encode())
         self.key = hsh.hexdigest()[:20]
         self._kernel = None
+        self._numba_kernel = None
 
     @property
     def kernel(self):
-        """The numba kernel (built on first use)."""
+        """The kernel, called from Python (:func:`python_kernel`; built on first use)."""
         if self._kernel is None:
-            self._kernel = make_kernel(self.trials, self.aero, nu=self.nu)
+            self._kernel = python_kernel(self.trials, self.aero, nu=self.nu)
         return self._kernel
+
+    @property
+    def numba_kernel(self):
+        """The jitted kernel of pytensor's numba backend (:func:`make_kernel`; built on first use)."""
+        if self._numba_kernel is None:
+            self._numba_kernel = make_kernel(self.trials, self.aero, nu=self.nu)
+        return self._numba_kernel
 
     def make_node(self, values, x0, sigma) -> Apply:
         values = pt.as_tensor_variable(values, dtype="float64")
@@ -223,4 +277,4 @@ class CampaignLogLik(Op):
 @numba_funcify.register(CampaignLogLik)
 def _numba_funcify_campaign_loglik(op, node=None, **kwargs):
     """The Op's own njit kernel: pytensor's numba graph calls it directly (no object mode)."""
-    return op.kernel
+    return op.numba_kernel

@@ -41,16 +41,17 @@ def test_files_written_and_groups_present(run):
     assert back["log_likelihood"]["loglik"].dims == ("chain", "draw", "trial")
 
 
-def test_intervals_cover_truth_and_chains_mix(run):
+def test_posterior_recovers_truth_and_chains_mix(run):
+    """The posterior finds the truth (within 3 sd) and its chains mix. Whether its 90 %
+    intervals hold the truth 90 % of the time is not a question one noise draw can answer:
+    simulation-based calibration does (tests/end_to_end/test_calibrate.py, docs/BAYES.md)."""
     camp, out, _ = run
     est = json.loads((out / "estimates.json").read_text())
     diag = json.loads((out / "diagnostics.json").read_text())
     truth = camp.truth.values
     for n in FREE:
-        lo, hi = est["parameters"][n]["hdi_90"]
-        sd = est["parameters"][n]["sd"]
-        # 90 % interval, widened by half an sd for the Monte Carlo error of 400 draws.
-        assert lo - 0.5 * sd <= truth[n] <= hi + 0.5 * sd, (n, lo, hi, truth[n])
+        e = est["parameters"][n]
+        assert abs(e["mean"] - truth[n]) <= 3.0 * e["sd"], (n, e["mean"], e["sd"], truth[n])
     assert diag["max_rhat"] < 1.05
     assert diag["divergence_fraction"] < 0.02
 

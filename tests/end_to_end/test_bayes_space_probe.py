@@ -36,15 +36,15 @@ def _cmq(camp, tree, mach):
 
 
 def test_cmq_unstable_near_mach1_and_stable_at_high_mach(posterior):
-    """P(Cmq > 0) at Mach 1 and P(Cmq < 0) at Mach 2.5 and 3 above 95 %, each 90 %
-    interval holding the truth's value."""
+    """P(Cmq > 0) at Mach 1 and P(Cmq < 0) at Mach 2.5 and 3 above 95 %, each within 3 sd of the
+    truth's value (a recovery check on one noise draw; coverage is judged by simulation-based
+    calibration, ``bayesaero calibrate``)."""
     camp, _, tree = posterior
     for mach, sign in ((1.0, 1), (2.5, -1), (3.0, -1)):
         d, truth = _cmq(camp, tree, mach)
         assert np.sign(truth) == sign
         assert np.mean(np.sign(d) == sign) > SIGN_PROBABILITY, mach
-        lo, hi = np.quantile(d, [0.05, 0.95])
-        assert lo <= truth <= hi, (mach, lo, truth, hi)
+        assert abs(np.mean(d) - truth) <= 3.0 * np.std(d), (mach, np.mean(d), np.std(d), truth)
 
 
 def test_cmq_stays_inside_its_envelope(posterior):

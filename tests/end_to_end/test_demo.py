@@ -19,7 +19,8 @@ def test_demo_runs_every_stage(demo_run):
     assert demo_run.status == 0
     assert any(line.startswith("multiple fit converged") for line in lines)
     post = next(line for line in lines if line.startswith("posterior "))
-    assert "90 % intervals hold the truth for" in post and "CNa" in post
+    assert "on this noise draw 90 % intervals hold the truth for" in post and "bayesaero calibrate" in post
+    assert "CNa" in post
     # It ends with the report of everything and prints its path.
     assert lines[-1].startswith("report of every result") and lines[-1].endswith(str(out / "report.html"))
     assert "not drawn" not in lines[-1]

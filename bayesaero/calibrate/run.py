@@ -1,0 +1,267 @@
+"""The calibration run: replicates on Dask (or serially), then ``calibration.json``.
+
+:func:`run_calibration` builds the plan's reference campaign and the model's prior from
+it (:mod:`.truth`), makes one :class:`~.replicate.ReplicateSpec` per replicate and runs
+them with :func:`bayesaero.parallel.run_many` (``out_dir/replicates/rep-<i>.json``,
+written atomically as each finishes; a re-run with the same settings reuses every
+finished replicate, also when ``--replicates`` grows), then :func:`summarize` turns the
+finished ones into ``calibration.json``.
+
+A replicate whose simulation, fit or posterior fails is a failed task with its reason:
+it is counted and listed (``failures``), never dropped silently; the ranks are those of
+the finished replicates (``n_done`` of ``n_replicates``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import InputError, Problem
+from ..parallel import Task, fingerprint, run_many
+from ..simulate import Plan, load_plan, simulate
+from .replicate import LOGLIK, METHODS, ReplicateSpec, quantity_rows, run_replicate
+from .truth import plan_truth, reference_prior
+
+CALIBRATION_FILE = "calibration.json"
+SCHEMA = "bayesaero-calibration/1"
+#: Simultaneous band of the rank ECDFs (Modrák et al. 2023 use 95 %; issue 13 asks 99 %).
+BAND_PROB = 0.99
+#: Seed of the plan's reference campaign, whose data the initial-state prior is built from.
+REFERENCE_SEED = 0
+
+
+def check_settings(replicates: int, method: str, draws: int, tune: int, chains: int) -> None:
+    """InputError naming the option when a setting is out of range."""
+    if isinstance(replicates, bool) or not isinstance(replicates, int) or replicates < 1:
+        raise InputError(Problem("--replicates", f"must be a positive integer, got {replicates!r}"))
+    if method not in METHODS:
+        raise InputError(Problem("--method", f"must be one of {', '.join(METHODS)}, got {method!r}"))
+    for key, value, low in (("--draws", draws, 2), ("--tune", tune, 0), ("--chains", chains, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise InputError(Problem(key, f"must be an integer >= {low}, got {value!r}"))
+
+
+def plan_hash(plan: Plan) -> str:
+    """What a replicate's result depends on in the plan: vehicle, truth, trials (as repr)."""
+    h = hashlib.sha256()
+    h.update(repr((plan.name, plan.vehicle.name, sorted(plan.truth.values.items()), plan.atmosphere,
+                   plan.earth_field.tolist())).encode())
+    for tp in plan.trials:
+        h.update(repr((tp.id, tp.model, tp.mach0, tp.x0.tolist(), tp.launch, tp.duration_s, tp.radar_rate_hz,
+                       tp.magnetometer_rate_hz, tp.noise, tp.magnetometer_dropouts_s, tp.radar_dropouts_s,
+                       tp.calibration.frame)).encode())
+    return h.hexdigest()[:16]
+
+
+def prepare(plan: Plan, *, noise: str = "auto", prior_scale: float = 1.0, free: Sequence[str] | None = None):
+    """The reference campaign, the model's prior as arrays, the ranked quantities and the plan's truth.
+
+    The aerodynamic prior is the one ``bayesaero sample`` builds for the plan's campaign
+    (defaults and the vehicle's ``priors.toml``; it depends on the plan's launch Mach
+    numbers only, so it is the same for every replicate); ``prior_scale`` multiplies its
+    sds (the model of every replicate and the truths share the scaled prior).
+    """
+    from ..bayes.model import build_model
+    from ..bayes.priors import AeroPrior, FlightEnvelope, aero_prior
+
+    reference = simulate(plan, seed=REFERENCE_SEED)
+    full = aero_prior(reference)
+    if prior_scale != 1.0:
+        full = AeroPrior(full.names, full.mean, full.cov * prior_scale**2,
+                         {n: f"{s}; sd x {prior_scale:g} (calibrate --prior-scale)" for n, s in full.sources.items()})
+    cm = build_model(reference, noise=noise, priors=full, free=None if free is None else list(free))
+    prior = reference_prior(cm, full)
+    env = FlightEnvelope.of_campaign(reference)
+    machs = sorted({round(t.launch.mach0, 1) for t in reference.trials.values()} | {round(env.mach_min, 1)})
+    quantities = quantity_rows(plan.vehicle.aero, prior.free, machs)
+    return reference, prior, quantities, plan_truth(plan, reference, prior)
+
+
+def run_calibration(
+    plan: Plan | str | os.PathLike, out_dir: str | os.PathLike, *, replicates: int, method: str = "laplace",
+    draws: int = 200, tune: int = 200, chains: int = 2, noise_only: bool = False, seed: int = 0,
+    scheduler: str = "local", workers: int | None = None, noise_scale: float = 1.0, prior_shift_sd: float = 0.0,
+    noise: str = "auto", prior_scale: float = 1.0, free: Sequence[str] | None = None, progress: bool | Callable[[str], None] = True, indices: Sequence[int] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Simulation-based calibration of the Bayesian multiple fit on a plan.
+
+    Parameters
+    ----------
+    plan : Plan or path
+    out_dir : path
+        ``replicates/`` (one file per replicate) and ``calibration.json``.
+    replicates : int
+        Replicates 0 .. replicates-1.
+    method : {"laplace", "nuts"}
+    draws, tune, chains : int
+        Posterior draws (Laplace: in all; NUTS: per chain, after ``tune``).
+    noise_only : bool
+        Keep the plan's truth, draw only new noise (a frequentist coverage check at one
+        truth; its ranks need not be uniform).
+    seed : int
+        Replicate i draws from ``SeedSequence([seed, i])``: the same seed gives the same
+        replicates on any scheduler.
+    scheduler, workers
+        :func:`bayesaero.parallel.run_many`.
+    noise_scale, prior_shift_sd : float
+        A deliberately wrong model, to show that the check fails: the model is told
+        ``noise_scale`` times the simulated noise; truths come from the prior shifted by
+        ``prior_shift_sd`` sds in every free weight.
+    noise : {"auto", "estimate"}
+        The model's noise option; with "estimate" the truths' noise is drawn from its prior.
+    prior_scale : float
+        The aerodynamic prior's sds times this, for the truths and the model alike (1: the
+        model ``bayesaero sample`` builds). The default weakly informative prior lets
+        each Mach weight move its coefficient by 50 %: many of its draws are flights no
+        range fires (negative drag, statically unstable), where the least-squares start
+        fails; a narrower prior checks the inference on plausible vehicles.
+    free : sequence of str, optional
+        The sampled weights (default the model's: the fit's set); the others are held at
+        their nominal values in the truths and the model alike.
+    progress : bool or callable
+        Progress lines (run_many's).
+    indices : sequence of int, optional
+        Run only these replicates (the others are left as they are); ``calibration.json``
+        then summarizes whatever of 0 .. replicates-1 is finished.
+    provenance : mapping, optional
+        Recorded in ``calibration.json``.
+
+    Returns
+    -------
+    dict
+        The ``calibration.json`` document.
+    """
+    check_settings(replicates, method, draws, tune, chains)
+    if noise not in ("auto", "estimate"):
+        raise InputError(Problem("noise", f"must be 'auto' or 'estimate', got {noise!r}"))
+    if not isinstance(plan, Plan):
+        plan = load_plan(plan)
+    out = Path(out_dir)
+    if not (isinstance(prior_scale, (int, float)) and 0 < prior_scale < 100):
+        raise InputError(Problem("--prior-scale", f"must be a number above 0 (and below 100), got {prior_scale!r}"))
+    if free is not None:
+        from ..vehicle import check_parameters
+
+        check_parameters(list(free), plan.vehicle)
+    reference, prior, quantities, truth0 = prepare(plan, noise=noise, prior_scale=float(prior_scale), free=free)
+    from ..bayes.model import MODEL_REVISION
+
+    settings = {"plan": plan_hash(plan), "method": method, "draws": draws, "tune": tune if method == "nuts" else None,
+                "chains": chains if method == "nuts" else None, "noise_only": noise_only, "seed": seed,
+                "noise_scale": noise_scale, "prior_shift_sd": prior_shift_sd, "noise": noise, "prior_scale": prior_scale,
+                "free": list(prior.free),
+                "model_revision": MODEL_REVISION, "schema": SCHEMA}
+    todo = range(replicates) if indices is None else sorted(set(int(i) for i in indices if 0 <= int(i) < replicates))
+    tasks = [Task(f"rep-{i:05d}", ReplicateSpec(plan, prior, quantities, i, seed, method, draws, tune, chains,
+                                               noise_only, noise_scale, prior_shift_sd, noise,
+                                               truth0 if noise_only else None),
+                  fingerprint(settings, i)) for i in todo]
+    run = run_many(tasks, run_replicate, scheduler=scheduler, workers=workers, out_dir=out / "replicates",
+                   progress=progress, label="calibrate")
+    doc = summarize(out, replicates, settings, [q.name for q in quantities] + [LOGLIK],
+                    {q.name: q.group for q in quantities} | {LOGLIK: "data"})
+    doc["run"] = run.summary()
+    doc["plan"] = {"name": plan.name, "path": None if plan.path is None else str(Path(plan.path).resolve()),
+                   "vehicle": plan.vehicle.name, "trials": [tp.id for tp in plan.trials]}
+    doc["prior"] = {"free": list(prior.free), "x0_prior_from": f"the plan's campaign simulated with its truth, seed "
+                    f"{REFERENCE_SEED} (bayesaero.bayes.priors.x0_prior)",
+                    "x0_mean": {t: prior.x0_mean[i].tolist() for i, t in enumerate(prior.trial_ids)},
+                    "x0_sd": {t: prior.x0_sd[i].tolist() for i, t in enumerate(prior.trial_ids)},
+                    "hierarchy": [h[0] for h in prior.hierarchy], "estimate_noise": prior.estimate_noise}
+    doc["provenance"] = dict(provenance or {})
+    write_calibration(out, doc)
+    return doc
+
+
+def _read_replicates(out: Path, replicates: int, settings: Mapping[str, Any]) -> tuple[list[dict], dict[str, dict]]:
+    """Finished replicate documents and failures (index -> reason) of this run's settings."""
+    from ..parallel import DONE, FAILED, result_path
+
+    done, failed = [], {}
+    for i in range(replicates):
+        key = f"rep-{i:05d}"
+        try:
+            r = json.loads(result_path(out / "replicates", key).read_text())
+        except (OSError, ValueError):
+            continue
+        if r.get("key") != key or r.get("fingerprint") != fingerprint(settings, i):
+            continue
+        if r.get("status") == DONE:
+            done.append(r["value"])
+        elif r.get("status") == FAILED:
+            failed[key] = {"reason": r.get("reason"), "kind": r.get("kind")}
+    return done, failed
+
+
+def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Sequence[str],
+              groups: Mapping[str, str]) -> dict[str, Any]:
+    """``calibration.json`` from the replicate files in ``out/replicates``.
+
+    Per quantity (:func:`bayesaero.bayes.sbc.summarize_quantity`): ranks, PIT values,
+    coverage of the 50 % and 90 % intervals with Clopper-Pearson intervals and the
+    binomial band of a calibrated method, the simultaneous ECDF band and the ``pot_c``
+    test. Pooled: the 90 % coverage of the shared weights and of the derived quantities.
+    ``verdict``: "calibrated" when both pooled coverages are inside their binomial 95 %
+    bands and no quantity's rank ECDF leaves its simultaneous 99 % band; "miscalibrated"
+    otherwise (naming why); "not enough replicates" below 2 finished.
+    """
+    from ..bayes.sbc import coverage, summarize_quantity
+
+    done, failed = _read_replicates(out, replicates, settings)
+    done.sort(key=lambda r: r["index"])
+    per = {}
+    for j, name in enumerate(names):
+        rows = [r["quantities"][name] for r in done if name in r.get("quantities", {})]
+        per[name] = summarize_quantity(rows, band_prob=BAND_PROB, seed=j) | {"group": groups.get(name, "")}
+    pooled = {}
+    for g, label in (("weight", "shared_weights"), ("derived", "derived_quantities")):
+        hits = [r["quantities"][n]["in_90"] for r in done for n in names
+                if groups.get(n) == g and n in r.get("quantities", {})]
+        pooled[label] = coverage(np.array(hits, bool), 0.9)
+    reasons = []
+    if len(done) < 2:
+        verdict = "not enough replicates"
+    else:
+        for label, c in pooled.items():
+            if c["inside_band"] is False:
+                reasons.append(f"pooled 90 % coverage of the {label.replace('_', ' ')} {c['rate']:.3f} is outside "
+                               f"the binomial 95 % band [{c['band'][0]:.3f}, {c['band'][1]:.3f}]")
+        outside = [n for n, q in per.items() if q["uniformity"]["outside_band"]]
+        if outside:
+            reasons.append(f"rank ECDF outside its simultaneous {BAND_PROB:.0%} band: {', '.join(outside)}")
+        verdict = "miscalibrated" if reasons else "calibrated"
+    timing = [r.get("timing_s", {}).get("total") for r in done]
+    timing = [t for t in timing if isinstance(t, (int, float))]
+    redrawn = sum(len(r.get("rejected_truths") or []) for r in done)
+    return {
+        "schema": SCHEMA, "settings": dict(settings), "n_replicates": replicates, "n_done": len(done),
+        "n_failed": len(failed), "failures": failed, "verdict": verdict, "reasons": reasons, "pooled": pooled,
+        "band_prob": BAND_PROB,
+        "quantities": per,
+        "fit_not_converged": sum(not r["fit"]["converged"] for r in done),
+        "truths_redrawn": {"count": redrawn, "why": "the flight of a truth drawn from the prior could not be "
+                                                     "integrated (tumbling, stalling): drawn again"},
+        "replicate_wall_s": {"mean": float(np.mean(timing)) if timing else None,
+                             "median": float(np.median(timing)) if timing else None,
+                             "total": float(np.sum(timing)) if timing else None},
+    }
+
+
+def write_calibration(out: Path, doc: Mapping[str, Any]) -> Path:
+    from ..parallel import jsonable
+    from ..tomlfile import write_text_atomic
+
+    path = Path(out) / CALIBRATION_FILE
+    write_text_atomic(path, json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n")
+    return path
+
+
+__all__ = ["BAND_PROB", "CALIBRATION_FILE", "check_settings", "plan_hash", "prepare", "run_calibration", "summarize",
+           "write_calibration"]

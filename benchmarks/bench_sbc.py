@@ -1,0 +1,109 @@
+#!/usr/bin/env python
+"""Simulation-based calibration (issue 13): ``bayesaero calibrate`` at benchmark size.
+
+Usage::
+
+    python benchmarks/bench_sbc.py [--laplace N] [--nuts N] [--workers 2] [--out benchmarks/sbc.json]
+                                   [--work DIR] [--noise-only]
+
+1. **Laplace, built-in Basic Finner** (5 trials, 0.3 s, the fit's 14 weights): ``N``
+   replicates (issue 13 asks at least 400) on a local cluster of ``--workers`` processes;
+   the verdict, pooled 90 % coverage of the shared weights and of the derived quantities
+   with their binomial bands, the quantities whose rank ECDF leaves its 99 % band, the
+   failures with their reasons, and the wall time per replicate.
+2. **NUTS, reduced campaign** (case1, case2, case5 cut to 0.15 s, chains 2 x 100 after 100):
+   ``N`` replicates (issue 13 asks at least 100) with ``--workers`` processes, then the
+   same replicates with ``--scheduler none`` into a second folder: the two wall times,
+   their ratio, and whether the replicate documents are equal.
+
+Result folders (``--work``, default a temporary folder) are resumable: run again with the
+same options to finish an interrupted benchmark. ``benchmarks/sbc.json`` is written
+atomically; numbers are measured, not asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bayesaero.calibrate import run_calibration  # noqa: E402
+from bayesaero.calibrate.replicate import equal_results  # noqa: E402
+from bayesaero.simulate import builtin_plan_path, load_plan  # noqa: E402
+from bayesaero.tomlfile import write_text_atomic  # noqa: E402
+
+
+def _brief(doc: dict, wall: float) -> dict:
+    outside = [n for n, q in doc["quantities"].items() if q["uniformity"]["outside_band"]]
+    return {"n_replicates": doc["n_replicates"], "n_done": doc["n_done"], "n_failed": doc["n_failed"],
+            "failure_reasons": sorted({f["reason"].split(":")[0] for f in doc["failures"].values()}),
+            "failures": doc["failures"], "verdict": doc["verdict"], "reasons": doc["reasons"],
+            "pooled_coverage_90": {k: {kk: c[kk] for kk in ("rate", "interval", "band", "inside_band")}
+                                   for k, c in doc["pooled"].items()},
+            "outside_99_band": outside,
+            "coverage_90": {n: q["coverage_90"]["rate"] for n, q in doc["quantities"].items()},
+            "p_value_pot_c": {n: q["uniformity"]["p_value"] for n, q in doc["quantities"].items()},
+            "truths_redrawn": doc["truths_redrawn"]["count"], "fit_not_converged": doc["fit_not_converged"],
+            "replicate_wall_s": doc["replicate_wall_s"], "run_wall_s": wall,
+            "wall_per_replicate_s": wall / max(1, doc["run"]["n_tasks"] - doc["run"]["n_reused"]),
+            "n_reused": doc["run"]["n_reused"], "settings": doc["settings"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--laplace", type=int, default=400, help="Laplace replicates (0: skip)")
+    ap.add_argument("--nuts", type=int, default=100, help="NUTS replicates (0: skip)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--noise-only", action="store_true", help="keep the plans' truths (new noise only)")
+    ap.add_argument("--prior-scale", type=float, default=1.0)
+    ap.add_argument("--work", type=Path, default=None, help="result folders (default: a temporary folder)")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "sbc.json")
+    args = ap.parse_args(argv)
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench-sbc-"))
+    result = {"command": "python benchmarks/bench_sbc.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+              "workers": args.workers, "work": str(work)}
+    common = dict(noise_only=args.noise_only, prior_scale=args.prior_scale, seed=0, progress=True)
+    plan = load_plan(builtin_plan_path("basic-finner"))
+    if args.laplace:
+        t = time.perf_counter()
+        doc = run_calibration(plan, work / "laplace", replicates=args.laplace, method="laplace", draws=200,
+                              scheduler="local", workers=args.workers, **common)
+        result["laplace_basic_finner"] = _brief(doc, time.perf_counter() - t)
+    if args.nuts:
+        trials = tuple(dataclasses.replace(tp, duration_s=0.15) for tp in plan.trials
+                       if tp.id in ("case1", "case2", "case5"))
+        reduced = dataclasses.replace(plan, name="basic-finner-reduced", trials=trials)
+        opts = dict(replicates=args.nuts, method="nuts", draws=100, tune=100, chains=2, **common)
+        t = time.perf_counter()
+        dask_doc = run_calibration(reduced, work / "nuts-dask", scheduler="local", workers=args.workers, **opts)
+        t_dask = time.perf_counter() - t
+        t = time.perf_counter()
+        serial_doc = run_calibration(reduced, work / "nuts-serial", scheduler="none", **opts)
+        t_serial = time.perf_counter() - t
+        same = []
+        for p in sorted((work / "nuts-dask" / "replicates").glob("rep-*.json")):
+            a = json.loads(p.read_text())
+            q = work / "nuts-serial" / "replicates" / p.name
+            if q.is_file() and a["status"] == "done":
+                b = json.loads(q.read_text())
+                same.append(b["status"] == "done" and equal_results(a["value"], b["value"]))
+        result["nuts_reduced"] = {"dask": _brief(dask_doc, t_dask), "serial": _brief(serial_doc, t_serial),
+                                  "wall_dask_s": t_dask, "wall_serial_s": t_serial,
+                                  "speedup": t_serial / t_dask if t_dask > 0 else None,
+                                  "replicates_equal": f"{sum(same)} of {len(same)}"}
+    write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")
+    print(json.dumps({k: v for k, v in result.items() if k in ("laplace_basic_finner", "nuts_reduced")},
+                     default=float)[:3000])
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

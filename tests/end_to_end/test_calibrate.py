@@ -1,0 +1,127 @@
+"""``bayesaero calibrate`` on a tiny campaign: Dask, interruption and resume, serial equality,
+a deliberately wrong model flagged, bad input refused.
+
+The campaign is the Basic Finner's case1 and case5 cut to 0.1 s (magnetometer 2 kHz), six
+constant weights free, Laplace with 50 draws: one replicate takes some 25 s here (the
+least-squares start and the Laplace optimization; the first in a process also compiles the
+engine's likelihood kernel). The replicates keep the plan's truth (``noise_only``): the
+fits then converge from their automatic first guesses, which on truths drawn from the
+initial-state prior they often do not (docs/BAYES.md, "Simulation-based calibration").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from bayesaero.calibrate import run_calibration
+from bayesaero.calibrate.replicate import equal_results
+from bayesaero.cli import main
+from bayesaero.errors import InputError
+from bayesaero.simulate import builtin_plan_path, load_plan
+
+#: Minutes of replicates: `make test` runs them, `make test-fast` does not.
+pytestmark = pytest.mark.slow
+
+FREE = ["CD0", "CLa0", "Clp0", "Cld0", "Cma0", "Cmq0"]
+OPTIONS = dict(method="laplace", draws=50, free=FREE, noise_only=True, seed=3)
+
+
+@pytest.fixture(scope="module")
+def tiny_plan():
+    plan = load_plan(builtin_plan_path("basic-finner"))
+    trials = tuple(dataclasses.replace(t, duration_s=0.1, magnetometer_rate_hz=2000.0)
+                   for t in plan.trials if t.id in ("case1", "case5"))
+    return dataclasses.replace(plan, trials=trials)
+
+
+def _values(out):
+    return {p.stem: json.loads(p.read_text()) for p in sorted((out / "replicates").glob("rep-*.json"))}
+
+
+def test_dask_run_interrupted_after_two_resumes_the_other_two_and_equals_a_serial_run(tiny_plan, tmp_path):
+    dask_out, serial_out = tmp_path / "dask", tmp_path / "serial"
+
+    def stop_after_two(line):
+        if "2/4 finished" in line or "3/4 finished" in line:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_calibration(tiny_plan, dask_out, replicates=4, scheduler="local", workers=2, progress=stop_after_two,
+                        **OPTIONS)
+    first = _values(dask_out)
+    assert 2 <= len(first) <= 3 and all(r["status"] == "done" for r in first.values())
+    lines = []
+    doc = run_calibration(tiny_plan, dask_out, replicates=4, scheduler="local", workers=2, progress=lines.append,
+                          **OPTIONS)
+    assert doc["run"]["n_reused"] == len(first) and doc["run"]["n_done"] == 4
+    assert doc["n_done"] == 4 and doc["n_failed"] == 0
+    assert lines[0].endswith(f"{len(first)} reused")
+    again = _values(dask_out)
+    for key, r in first.items():  # the finished replicates were not done again
+        assert again[key] == r
+    assert any(r["worker"] != "serial" for r in again.values())
+
+    serial = run_calibration(tiny_plan, serial_out, replicates=4, scheduler="none", progress=False, **OPTIONS)
+    assert serial["n_done"] == 4
+    s_values = _values(serial_out)
+    for key in s_values:
+        assert equal_results(s_values[key]["value"], again[key]["value"]), key
+    q = serial["quantities"]
+    assert set(FREE) <= set(q) and "loglik" in q and any(n.startswith("CNa@M") for n in q)
+    assert all(len(q[n]["ranks"]) == 4 for n in q)
+    assert (serial_out / "calibration.json").is_file()
+
+
+def test_noise_understated_twice_is_flagged_as_miscalibrated(tiny_plan, tmp_path):
+    doc = run_calibration(tiny_plan, tmp_path / "wrong", replicates=5, scheduler="none", progress=False,
+                          noise_scale=0.5, **OPTIONS)
+    assert doc["n_done"] == 5
+    c = doc["pooled"]["shared_weights"]
+    # Intervals half as wide as the data allow hold the truth about 59 % of the time, not 90 %.
+    assert c["inside_band"] is False and c["rate"] < c["band"][0], c
+    assert doc["verdict"] == "miscalibrated" and doc["reasons"]
+
+
+def test_calibrate_command_writes_results_and_refuses_bad_input(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["calibrate", str(tmp_path / "missing.toml"), "--replicates", "4", "--out", str(tmp_path / "a")])
+    assert exc.value.code == 2 and "file not found" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["calibrate", "--builtin", "basic-finner", "--replicates", "0", "--out", str(tmp_path / "b")])
+    assert exc.value.code == 2 and "--replicates" in capsys.readouterr().err
+    assert main(["calibrate", "--replicates", "3", "--out", str(tmp_path / "c")]) == 2
+    assert "give either a PLAN.toml or --builtin NAME" in capsys.readouterr().err
+    assert main(["calibrate", "--builtin", "basic-finner", "--replicates", "3", "--scheduler", "bogus",
+                 "--out", str(tmp_path / "d")]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+    with pytest.raises(InputError, match="--replicates"):
+        run_calibration(load_plan(builtin_plan_path("basic-finner")), tmp_path / "e", replicates=0)
+    with pytest.raises(InputError, match="--method"):
+        run_calibration(load_plan(builtin_plan_path("basic-finner")), tmp_path / "e", replicates=2, method="mcmc")
+
+
+def test_truths_follow_the_prior_and_the_launch_direction(tiny_plan):
+    """Draws of the truth: free weights with the prior's mean and sd (the Cmq envelope hardly cuts
+    this prior), the initial states within the line of fire's 0.5 deg."""
+    from bayesaero.calibrate.run import prepare
+    from bayesaero.problem.launch import launch_deviation
+
+    _, prior, _, _ = prepare(tiny_plan, free=FREE)
+    rng = np.random.default_rng(0)
+    truths = [prior.draw(rng) for _ in range(400)]
+    W = np.array([t.values[prior.free_index] for t in truths])
+    z = (W.mean(0) - prior.prior_mean) / (np.sqrt(np.diag(prior.prior_cov)) / np.sqrt(len(W)))
+    assert np.all(np.abs(z) < 4.5), z
+    ratio = W.std(0) / np.sqrt(np.diag(prior.prior_cov))
+    assert np.all((ratio > 0.85) & (ratio < 1.15)), ratio
+    X = np.array([t.x0[0] for t in truths])
+    de, da = launch_deviation([X[:, j] for j in range(9)], prior.gun[0, 0], prior.gun[0, 1])
+    assert np.degrees(np.std(de)) < 0.55 and np.degrees(np.std(da)) < 0.55
+    # Held weights stay at their nominal values.
+    held = [j for j, n in enumerate(prior.parameter_names) if n not in FREE]
+    assert np.all(np.array([t.values[held] for t in truths]) == prior.fixed_values[held])

@@ -76,6 +76,7 @@ def main(argv=None) -> int:
         doc = run_calibration(plan, work / "laplace", replicates=args.laplace, method="laplace", draws=200,
                               scheduler="local", workers=args.workers, **common)
         result["laplace_basic_finner"] = _brief(doc, time.perf_counter() - t)
+        write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")  # a part is kept
     if args.nuts:
         trials = tuple(dataclasses.replace(tp, duration_s=0.15) for tp in plan.trials
                        if tp.id in ("case1", "case2", "case5"))

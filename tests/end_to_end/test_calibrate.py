@@ -125,3 +125,30 @@ def test_truths_follow_the_prior_and_the_launch_direction(tiny_plan):
     # Held weights stay at their nominal values.
     held = [j for j, n in enumerate(prior.parameter_names) if n not in FREE]
     assert np.all(np.array([t.values[held] for t in truths]) == prior.fixed_values[held])
+
+
+def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, capsys):
+    """The command from a plan file: the files, the summary lines, a re-run that has nothing to do
+    and a larger --replicates that reuses the finished replicates."""
+    text = (builtin_plan_path("basic-finner")).read_text()
+    head, *trials = text.split("[[trials]]")
+    keep = [t for t in trials if 'id = "case1"' in t or 'id = "case5"' in t]
+    keep = [t.replace("duration_s = 0.3", "duration_s = 0.1").replace("magnetometer_rate_hz = 10000.0",
+                                                                      "magnetometer_rate_hz = 2000.0") for t in keep]
+    plan = tmp_path / "tiny.toml"
+    plan.write_text(head + "".join("[[trials]]" + t for t in keep))
+    out = tmp_path / "sbc"
+    argv = ["calibrate", str(plan), "--replicates", "2", "--noise-only", "--parameters", ",".join(FREE),
+            "--draws", "50", "--scheduler", "none", "--out", str(out)]
+    assert main(argv) in (0, 3)
+    text_out = capsys.readouterr().out
+    assert "2 of 2 replicates finished" in text_out and "pooled 90 % coverage of the shared weights" in text_out
+    for f in ("calibration.json", "report.html", "ecdf_weights.png", "ranks_derived.png", "run.json"):
+        assert (out / f).is_file(), f
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["provenance"]["command"].startswith("bayesaero calibrate") and doc["n_done"] == 2
+    main(argv)
+    assert "complete (nothing to do" in capsys.readouterr().out
+    assert main(argv[:3] + ["3"] + argv[4:]) in (0, 3)
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["n_done"] == 3 and doc["run"]["n_reused"] == 2

@@ -204,7 +204,23 @@ def cmd_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Options of ``sensitivity`` that set a leave-one-out study (a sweep file carries its own).
+LOO_OPTIONS = ("method", "draws", "tune", "chains", "seed", "predictive", "condition_fraction", "parameters")
+
+
 def cmd_sensitivity(args: argparse.Namespace) -> int:
+    from .parallel import check_scheduler
+
+    check_scheduler(args.scheduler)
+    if (args.sweep is None) == (not args.leave_one_out):
+        raise InputError(Problem("command line", "give either --sweep FILE (prior sensitivity) or --leave-one-out "
+                                                 "(each trial predicted from the others)"))
+    if args.leave_one_out:
+        return _cmd_leave_one_out(args)
+    given = [o for o in LOO_OPTIONS if getattr(args, o) is not None]
+    if given:
+        raise InputError(Problem("command line", f"--{given[0].replace('_', '-')} belongs to --leave-one-out; a sweep "
+                                                 "file states its own method, draws and seed"))
     from .bayes.sweep import load_sweep
     from .pipeline import run_sensitivity
 
@@ -219,10 +235,49 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     out = Path(args.out)
     summary = _resumable(args, "sensitivity", settings, sweep.seed, "sensitivity.json", "finished variants",
                          lambda: run_sensitivity(campaign, args.sweep, out, cores=args.cores, command=command,
-                                                 progress=lambda line: print(line, file=sys.stderr)))
+                                                 progress=lambda line: print(line, file=sys.stderr),
+                                                 scheduler=args.scheduler, workers=args.workers))
+    for name, reason in (summary.get("failed") or {}).items():
+        print(f"variant {name} failed: {reason}", file=sys.stderr)
     print(f"prior-sensitive weights (shift > {summary['limits']['shift_sd']} sd or sd ratio beyond "
           f"{summary['limits']['sd_ratio']}): {', '.join(summary['prior_sensitive']) or '(none)'}")
     print(f"wrote {out / 'sensitivity.json'}")
+    return 0
+
+
+def _cmd_leave_one_out(args: argparse.Namespace) -> int:
+    from .pipeline import LOO_FILE, run_leave_one_out
+
+    campaign = _load(args.campaign)  # bad input is refused before --out is touched
+    free = "all" if args.parameters == "all" else _names(args.parameters)
+    if isinstance(free, list):
+        from .vehicle import check_parameters
+
+        check_parameters(free, campaign.vehicle)
+    if args.condition_fraction is not None and not 0.0 < args.condition_fraction <= 1.0:
+        raise InputError(Problem("--condition-fraction", f"must be in (0, 1], got {args.condition_fraction!r}"))
+    opts = {"method": args.method or "laplace", "draws": args.draws or 1000, "tune": 1000 if args.tune is None else args.tune,
+            "chains": args.chains or 2, "seed": args.seed or 0, "predictive": args.predictive,
+            "condition_fraction": args.condition_fraction, "free": free}
+    settings = {"campaign": Path(args.campaign), "leave_one_out": True, **opts}
+    command = _command(args)
+    out = Path(args.out)
+    doc = _resumable(args, "leave-one-out", settings, opts["seed"], LOO_FILE, "finished folds and the start fit",
+                     lambda: run_leave_one_out(campaign, out, cores=args.cores, scheduler=args.scheduler,
+                                               workers=args.workers, command=command,
+                                               progress=lambda line: print(line, file=sys.stderr), **opts))
+    for key, reason in (doc.get("failed") or {}).items():
+        print(f"fold {key} failed: {reason}", file=sys.stderr)
+    for t in doc["trials"]:
+        v = (doc.get("per_trial") or {}).get(t)
+        if v is None:
+            continue
+        gap = "n/a" if v["gap"] is None else f"{v['gap']:+.3f}"
+        print(f"{t}: surprise {v['surprise_per_sample']:+.3f} nats/sample (vs others' median {gap}), "
+              f"90 % coverage {v['coverage_90']:.2f}" + ("  <- disagrees" if v["disagrees"] else ""))
+    named = doc.get("disagreeing") or []
+    print(f"trials that disagree with the rest ({doc['rule']}): {', '.join(named) or '(none)'}")
+    print(f"wrote {out / LOO_FILE}")
     return 0
 
 
@@ -527,14 +582,37 @@ def build_parser() -> argparse.ArgumentParser:
                                         "the vehicle's [fit] parameters or its Mach terms)")
     p.set_defaults(func=cmd_sample)
 
-    p = sub.add_parser("sensitivity", help="prior-sensitivity study: posterior variants from a sweep file",
-                       description="Re-estimate the campaign posterior for every [[variant]] of a sweep file "
+    p = sub.add_parser("sensitivity", help="prior sensitivity (sweep variants) or leave-one-trial-out",
+                       description="--sweep: re-estimate the campaign posterior for every [[variant]] of a sweep file "
                                    "(prior widths, no CFD priors, Student-t, no hierarchy ...; Laplace or NUTS) and "
-                                   "report how far each weight moves in baseline sds. Interrupted studies resume.")
+                                   "report how far each weight moves in baseline sds. --leave-one-out: estimate the "
+                                   "posterior of every trial's companions, predict that trial from it and score it "
+                                   "(held-out log predictive density, 90 %% predictive coverage); name the trials "
+                                   "that disagree with the rest (docs/BAYES.md). Runs on Dask (--scheduler); "
+                                   "interrupted studies resume.")
     p.add_argument("campaign", help="campaign folder")
-    p.add_argument("--sweep", required=True, type=existing_file, help="sweep file (TOML; example models/basic_finner/sweeps/prior_sensitivity.toml)")
+    p.add_argument("--sweep", type=existing_file, help="sweep file (TOML; example models/basic_finner/sweeps/prior_sensitivity.toml)")
+    p.add_argument("--leave-one-out", dest="leave_one_out", action="store_true",
+                   help="leave-one-trial-out instead of a sweep: loo.json, loo.png")
     _output_options(p)
-    p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once (method nuts)")
+    p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once by a NUTS run with "
+                                                                    "--scheduler none")
+    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
+                                                        "or the address of a running Dask scheduler")
+    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    loo = p.add_argument_group("leave-one-out", "with --leave-one-out (a sweep file states its own)")
+    loo.add_argument("--method", choices=["laplace", "nuts"], default=None, help="posterior of each fold (default laplace)")
+    loo.add_argument("--draws", type=positive_int, default=None, help="Laplace draws, or NUTS draws per chain (default 1000)")
+    loo.add_argument("--tune", type=nonnegative_int, default=None, help="NUTS tuning steps per chain (default 1000)")
+    loo.add_argument("--chains", type=positive_int, default=None, help="NUTS chains (default 2)")
+    loo.add_argument("--seed", type=seed_int, default=None, help="seed (default 0)")
+    loo.add_argument("--predictive", type=positive_int, default=None, metavar="N",
+                     help="posterior draws that predict each held-out trial (default 200)")
+    loo.add_argument("--condition-fraction", dest="condition_fraction", type=float, default=None, metavar="F",
+                     help="share of each held-out trial's free flight whose samples fix its initial state (default 1: "
+                          "all, every sample scored; below 1 only the rest is scored, a forecast)")
+    loo.add_argument("--parameters", type=name_list, help="comma-separated free weights, or 'all' (default: the "
+                                                         "vehicle's default set)")
     p.set_defaults(func=cmd_sensitivity)
 
     _design_parser(sub)

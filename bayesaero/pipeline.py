@@ -342,74 +342,135 @@ def run_design_job(campaign: Campaign | str | os.PathLike, candidates: str | os.
     return doc
 
 
+def _free_set_folder(free) -> str:
+    """Folder of the start fit of a free set: ``fit`` for the default set, ``fit-<hash>`` for another."""
+    import hashlib
+
+    if free is None:
+        return "fit"
+    return "fit-" + hashlib.sha256(repr(free if free == "all" else sorted(free)).encode()).hexdigest()[:10]
+
+
+def _start_document(campaign: Campaign, out: Path, free, command: str | None, folder: str) -> dict | None:
+    """:func:`_start_fit`'s ``estimates.json`` as a document (workers need no shared files), or None."""
+    import json
+
+    path = _start_fit(campaign, out, free, command, folder)
+    return None if path is None else json.loads(path.read_text())
+
+
+def _stored_values(out_dir: Path, tasks) -> dict[str, Any]:
+    """``{key: value}`` of the tasks finished in ``out_dir`` by an earlier (or interrupted) :func:`run_many`."""
+    import json
+
+    from .parallel import DONE, result_path
+
+    got = {}
+    for t in tasks:
+        try:
+            doc = json.loads(result_path(out_dir, t.key).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(doc, dict) and doc.get("key") == t.key and doc.get("fingerprint") == t.fingerprint \
+                and doc.get("status") == DONE:
+            got[t.key] = doc
+    return got
+
+
 def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.PathLike, out_dir: str | os.PathLike, *,
                     cores: int | None = None, command: str | None = None, plots: bool = True,
-                    progress=None) -> dict:
-    """Back end of ``bayesaero sensitivity``: every variant of a sweep file, then the comparison.
+                    progress=None, scheduler: str = "local", workers: int | None = None) -> dict:
+    """Back end of ``bayesaero sensitivity --sweep``: every variant of a sweep file, then the comparison.
 
     Each variant (:mod:`bayesaero.bayes.sweep`) is estimated by the sweep's method
     (Laplace or NUTS) from the least-squares fit of its free weights (``out_dir/fit`` for the
-    default set, ``out_dir/fit-<hash>`` for another) and written to
-    ``out_dir/variants/<name>/`` (``estimates.json``, and for NUTS the whole sampling
-    output); a variant counts as finished when its ``variant.json`` exists, so an
-    interrupted study keeps the finished variants and a re-run computes only the others
-    (a NUTS variant also reuses its finished chains). Then ``sensitivity.json`` (shifts in
-    baseline sds, sd ratios, the prior-sensitive weights) and ``prior_sensitivity.png``.
+    default set, ``out_dir/fit-<hash>`` for another). The start fits run first, once per
+    free set, in this process; then the variants are the tasks of
+    :func:`bayesaero.parallel.run_many` (``scheduler``, ``workers``: a Dask LocalCluster by
+    default, ``"none"`` serially, or a running scheduler's address), one task per variant
+    (:func:`bayesaero.bayes.sweep.variant_task`). A finished variant's result is written at
+    once to ``out_dir/variants/<name>.json``, and its ``estimates.json`` and ``variant.json``
+    to ``out_dir/variants/<name>/`` (a NUTS variant also its sampling output, written by
+    the worker), so an interrupted study keeps the finished variants and a re-run
+    computes only the others (a NUTS variant also reuses its finished chains). A variant
+    that fails is reported with its reason (``failed`` in ``sensitivity.json``) and left
+    out of the comparison; a failed baseline stops the study. Then ``sensitivity.json``
+    (shifts in baseline sds, sd ratios, the prior-sensitive weights) and
+    ``prior_sensitivity.png``.
+
+    ``cores``: chains sampled at once by a NUTS variant run serially (``scheduler="none"``);
+    in a Dask worker every variant samples its chains one after the other.
     """
-    import hashlib
     import json
     import time
 
-    from .bayes.laplace import laplace
-    from .bayes.model import build_model
-    from .bayes.sample import sample, write_json
-    from .bayes.summary import estimates
-    from .bayes.sweep import compare, load_sweep, model_options
+    from .bayes.sample import write_json
+    from .bayes.sweep import compare, load_sweep, model_options, variant_task
+    from .errors import BayesaeroError
+    from .parallel import Task, check_scheduler, fingerprint, run_many
+    from .problem.estimates import parameter_estimates, parameter_sds
     from .provenance import provenance
 
     from .campaign.faults import prepare_campaign
 
+    check_scheduler(scheduler)
     sw = load_sweep(sweep)
     if not isinstance(campaign, Campaign):
         campaign = load_campaign(campaign)
     campaign, _ = prepare_campaign(campaign)  # the same data as fit and sample
     out = Path(out_dir)
     prov = provenance(command, sw.seed, sweep=str(Path(sweep).resolve()))
-    results, timing = {}, {}
-    for v in sw.variants:
-        vdir = out / "variants" / v.name
-        marker = vdir / "variant.json"
-        if marker.is_file():
-            results[v.name] = json.loads((vdir / "estimates.json").read_text())
-            timing[v.name] = json.loads(marker.read_text()).get("wall_time_s")
-            if progress:
-                progress(f"{v.name}: finished before (kept)")
-            continue
+    say = progress or (lambda line: None)
+    t_start = time.perf_counter()
+    # The start fits first, once per free set, here: every variant of a set starts from it.
+    starts: dict[str, dict | None] = {}
+    tasks = []
+    for v, spec in zip(sw.variants, sw.settings()["variants"]):
         opts = model_options(v, campaign)
-        # One start fit per free set: a variant that samples other weights needs the fit of
-        # those weights for its start and scale (``fit`` for the default set).
-        free = opts.get("free")
-        folder = "fit" if free is None else "fit-" + hashlib.sha256(repr(free if free == "all" else sorted(free))
-                                                                   .encode()).hexdigest()[:10]
-        init = _start_fit(campaign, out, free, command, folder)
-        t0 = time.perf_counter()
-        if sw.method == "nuts":
-            sample(campaign, vdir, draws=sw.draws, tune=sw.tune, chains=sw.chains, seed=sw.seed, init=init,
-                   cores=cores, provenance=prov, **opts)
-            est = json.loads((vdir / "estimates.json").read_text())
-        else:
-            campaign_model = build_model(campaign, init=init, **opts)
-            tree = laplace(campaign_model, draws=sw.draws, seed=sw.seed)
-            est = estimates(campaign_model, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
-                                                     "optimizer": tree.attrs["optimizer"], "provenance": prov}
-            vdir.mkdir(parents=True, exist_ok=True)
-            write_json(vdir / "estimates.json", est)
-        timing[v.name] = time.perf_counter() - t0
-        write_json(marker, {"name": v.name, "method": sw.method, "status": "complete", "wall_time_s": timing[v.name]})
-        results[v.name] = est
-        if progress:
-            progress(f"{v.name}: done in {timing[v.name]:.1f} s")
-    summary = compare(results, sw.baseline) | {"method": sw.method, "wall_time_s": timing, "provenance": prov}
+        folder = _free_set_folder(opts.get("free"))
+        if folder not in starts:
+            starts[folder] = _start_document(campaign, out, opts.get("free"), command, folder)
+        init = starts[folder]
+        args = {"campaign": campaign, "options": opts, "init": init, "method": sw.method, "draws": sw.draws,
+                "tune": sw.tune, "chains": sw.chains, "seed": sw.seed, "cores": cores,
+                "out_dir": str(out / "variants" / v.name), "provenance": prov}
+        start = None if init is None else [parameter_estimates(init), parameter_sds(init)]
+        tasks.append(Task(v.name, args, fingerprint(spec, sw.method, sw.draws, sw.tune, sw.chains, sw.seed, start,
+                                                    campaign.name, sorted(campaign.trials))))
+    task_dir = out / "variants"
+    for key in _stored_values(task_dir, tasks):
+        say(f"{key}: finished before (kept)")
+
+    def keep_finished() -> None:
+        """Each finished variant's estimates.json and variant.json in its folder (also after Ctrl-C)."""
+        for key, doc in _stored_values(task_dir, tasks).items():
+            marker = task_dir / key / "variant.json"
+            if not marker.is_file():
+                write_json(task_dir / key / "estimates.json", doc["value"])
+                write_json(marker, {"name": key, "method": sw.method, "status": "complete",
+                                    "wall_time_s": doc.get("wall_s"), "worker": doc.get("worker")})
+
+    try:
+        run = run_many(tasks, variant_task, scheduler=scheduler, workers=workers, out_dir=task_dir,
+                       progress=progress or False, label="sensitivity")
+    finally:
+        keep_finished()
+    results = run.values()
+    failed = {k: r.reason for k, r in run.failed().items()}
+    for k, r in run.results.items():
+        if r.status == "done" and not r.reused:
+            say(f"{k}: done in {r.wall_s:.1f} s ({r.worker})")
+    for k, reason in failed.items():
+        say(f"{k}: FAILED: {reason}")
+    if sw.baseline not in results:
+        raise BayesaeroError(f"the baseline variant {sw.baseline!r} failed: {failed.get(sw.baseline)}; "
+                             "nothing to compare with")
+    timing = {k: r.wall_s for k, r in run.results.items() if r.status == "done"}
+    summary = compare(results, sw.baseline) | {
+        "method": sw.method, "wall_time_s": timing, "failed": failed,
+        "run": {"scheduler": run.scheduler, "n_workers": run.n_workers, "wall_s": time.perf_counter() - t_start,
+                "reused": run.n_reused},
+        "provenance": prov}
     write_json(out / "sensitivity.json", summary)
     if plots:
         from .report.flight import save_figure_atomic
@@ -417,3 +478,123 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
 
         save_figure_atomic(plot_prior_sensitivity(summary), out / "prior_sensitivity.png", 120.0)
     return summary
+
+
+#: Result file of a leave-one-trial-out study.
+LOO_FILE = "loo.json"
+
+
+def run_leave_one_out(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLike, *, method: str = "laplace",
+                      draws: int = 1000, tune: int = 1000, chains: int = 2, seed: int = 0, predictive: int | None = None,
+                      condition_fraction: float | None = None, free: Sequence[str] | str | None = None,
+                      cores: int | None = None, scheduler: str = "local", workers: int | None = None,
+                      command: str | None = None, plots: bool = True, progress=None) -> dict:
+    """Back end of ``bayesaero sensitivity --leave-one-out``: every trial predicted from the others.
+
+    1. The data faults are handled as by the fit; the campaign needs two trials or more.
+    2. The multiple fit of the whole campaign (``out_dir/fit``, kept) runs once, here: it
+       starts every fold (the start places and scales the sampler; the fold's posterior
+       does not depend on it) and the held-out trial's x0 iteration.
+    3. Tasks of :func:`bayesaero.parallel.run_many`, one per trial (its fold: the posterior
+       of the other trials, by ``method``, then the trial predicted and scored,
+       :func:`bayesaero.bayes.loo.fold_task`) and one for the posterior of all trials (what
+       each trial moves: ``influence``); results in ``out_dir/folds/`` (resumable).
+    4. ``loo.json``: per trial and channel the held-out log predictive density and the
+       90 % predictive coverage, the rule's verdict (:func:`bayesaero.bayes.loo.name_disagreeing`:
+       ``disagreeing``, ``worst``), the shift of every weight when the trial is left out, in
+       sds of the all-trial posterior; and ``loo.png``.
+
+    Parameters
+    ----------
+    method : {"laplace", "nuts"}
+    draws, tune, chains : int
+        Laplace draws, or NUTS draws and tuning steps per chain and chains.
+    predictive : int, optional
+        Posterior draws that predict each held-out trial (default
+        :data:`bayesaero.bayes.loo.PREDICTIVE_DRAWS`).
+    condition_fraction : float, optional
+        Share of each held-out trial's free flight that conditions its x0 (default
+        :data:`bayesaero.bayes.loo.CONDITION_FRACTION`).
+    free : weights or "all", optional
+        Sampled weights (default the vehicle's default set).
+    scheduler, workers
+        :func:`bayesaero.parallel.run_many`.
+    """
+    import json
+    import time
+
+    from .bayes import loo
+    from .bayes.sample import write_json
+    from .bayes.sweep import compare
+    from .errors import BayesaeroError, InputError, Problem
+    from .parallel import Task, check_scheduler, fingerprint, run_many
+    from .problem.estimates import parameter_estimates, parameter_sds
+    from .provenance import provenance
+
+    from .campaign.faults import prepare_campaign
+
+    check_scheduler(scheduler)
+    if method not in ("laplace", "nuts"):
+        raise InputError(Problem("--method", f"must be laplace or nuts, got {method!r}"))
+    predictive = loo.PREDICTIVE_DRAWS if predictive is None else int(predictive)
+    fraction = loo.CONDITION_FRACTION if condition_fraction is None else float(condition_fraction)
+    if not 0.0 < fraction <= 1.0:
+        raise InputError(Problem("--condition-fraction", f"must be in (0, 1], got {fraction!r}"))
+    if not isinstance(campaign, Campaign):
+        campaign = load_campaign(campaign)
+    campaign, _ = prepare_campaign(campaign)
+    if len(campaign.trials) < 2:
+        raise InputError(Problem(str(campaign.path or campaign.name), "leave-one-trial-out needs at least two trials, "
+                                                                     f"the campaign has {len(campaign.trials)}"))
+    free = list(free) if free is not None and free != "all" else free
+    options = {} if free is None else {"free": free if free == "all" else tuple(free)}
+    out = Path(out_dir)
+    prov = provenance(command, seed)
+    say = progress or (lambda line: None)
+    t_start = time.perf_counter()
+    init = _start_document(campaign, out, free, command, "fit")
+    common = {"campaign": campaign, "options": options, "init": init, "method": method, "draws": draws,
+              "tune": tune, "chains": chains, "seed": seed, "predictive": predictive,
+              "condition_fraction": fraction, "cores": cores}
+    start = None if init is None else [parameter_estimates(init), parameter_sds(init)]
+    settings = [method, draws, tune, chains, seed, predictive, fraction, options, start, campaign.name,
+                sorted(campaign.trials)]
+    keys = {None: "all"} | {t: f"without-{t}" for t in campaign.trials}
+    tasks = [Task(key, common | {"held_out": t}, fingerprint(*settings, t)) for t, key in keys.items()]
+    run = run_many(tasks, loo.fold_task, scheduler=scheduler, workers=workers, out_dir=out / "folds",
+                   progress=progress or False, label="leave-one-out")
+    failed = {k: r.reason for k, r in run.failed().items()}
+    for k, reason in failed.items():
+        say(f"{k}: FAILED: {reason}")
+    values = run.values()
+    scores = {t: values[keys[t]]["prediction"] for t in campaign.trials if keys[t] in values}
+    if not scores:
+        raise BayesaeroError(f"every leave-one-out fold failed: {failed}")
+    verdict = loo.name_disagreeing(scores)
+    influence = {}
+    if "all" in values:
+        ests = {"all": values["all"]["estimates"]} | {t: values[keys[t]]["estimates"] for t in scores}
+        cmp = compare(ests, "all")
+        influence = {t: cmp["shift_sd"][t] for t in scores}
+    doc = {
+        "schema": "bayesaero-loo/1", "campaign": campaign.name, "trials": list(campaign.trials), "method": method,
+        "draws": draws, "predictive_draws": predictive, "condition_fraction": fraction,
+        "start": "multiple fit of all trials (fit/estimates.json)" if init else "nominal weights (the fit did not converge)",
+        **verdict,
+        "scores": scores,
+        "influence": influence,
+        "fold_estimates": {k: v["estimates"] for k, v in values.items()},
+        "failed": failed,
+        "wall_time_s": {k: r.wall_s for k, r in run.results.items() if r.status == "done"},
+        "run": {"scheduler": run.scheduler, "n_workers": run.n_workers, "wall_s": time.perf_counter() - t_start,
+                "reused": run.n_reused},
+        "provenance": prov,
+    }
+    doc = json.loads(json.dumps(doc, default=float))
+    write_json(out / LOO_FILE, doc)
+    if plots:
+        from .report.flight import save_figure_atomic
+        from .report.posterior import plot_leave_one_out
+
+        save_figure_atomic(plot_leave_one_out(doc), out / "loo.png", 120.0)
+    return doc

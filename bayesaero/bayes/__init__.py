@@ -14,7 +14,8 @@ that object and the draws. Modules, in the order they depend on each other:
 - :mod:`.predictive`, :mod:`.laplace`, :mod:`.posterior`: posterior predictive, the
   Laplace approximation, posterior identifiability;
 - :mod:`.sample`: the orchestration of NUTS (checkpointed chains, resume, the files);
-  :mod:`.sweep`: prior-sensitivity studies.
+  :mod:`.sweep`: prior-sensitivity studies; :mod:`.loo`: leave-one-trial-out (each trial
+  predicted from the posterior of the others, scored, the odd one named).
 """
 
 from .laplace import laplace

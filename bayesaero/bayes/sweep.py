@@ -258,4 +258,40 @@ def compare(estimates: Mapping[str, Mapping[str, Any]], baseline: str) -> dict[s
             "limits": {"shift_sd": SHIFT_LIMIT, "sd_ratio": SD_RATIO_LIMIT}}
 
 
-__all__ = ["Sweep", "Variant", "compare", "load_sweep", "model_options"]
+
+
+def variant_task(args: Mapping[str, Any]) -> dict:
+    """One variant of a sweep, as a task of :func:`bayesaero.parallel.run_many`.
+
+    ``args``: ``campaign``, ``options`` (:func:`model_options` of the variant), ``init``
+    (the start fit's ``estimates.json`` document of its free set, or None), ``method``,
+    ``draws``, ``tune``, ``chains``, ``seed``, ``cores``, ``out_dir`` (the variant's
+    folder: NUTS writes its sampling output and chain checkpoints there, so a worker
+    needs that folder on a shared file system), ``provenance``.
+
+    Returns the variant's ``estimates.json`` document. Inside a Dask worker (a daemonic
+    process, which may not fork) NUTS samples its chains one after the other.
+    """
+    import json
+
+    from ..parallel import in_worker
+    from .laplace import laplace
+    from .model import build_model
+    from .sample import sample
+    from .summary import estimates
+
+    campaign, opts, init = args["campaign"], dict(args["options"]), args.get("init")
+    if args["method"] == "nuts":
+        worker = in_worker()
+        tree = sample(campaign, args["out_dir"], draws=args["draws"], tune=args["tune"], chains=args["chains"],
+                      seed=args["seed"], init=init, cores=1 if worker else args.get("cores"),
+                      chain_processes=False if worker else None, provenance=args.get("provenance"), **opts)
+        return json.loads(tree.attrs["_estimates"])
+    campaign_model = build_model(campaign, init=init, **opts)
+    tree = laplace(campaign_model, draws=args["draws"], seed=args["seed"])
+    return estimates(campaign_model, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
+                                              "optimizer": tree.attrs["optimizer"],
+                                              "provenance": dict(args.get("provenance") or {})}
+
+
+__all__ = ["Sweep", "Variant", "compare", "load_sweep", "model_options", "variant_task"]

@@ -212,3 +212,54 @@ def plot_prior_sensitivity(summary: Mapping[str, Any], *, figsize: tuple[float, 
     ax.set_title("Prior sensitivity")
     ax.legend(fontsize=7, loc="lower right")
     return fig
+
+
+def plot_leave_one_out(doc: Mapping[str, Any], *, figsize: tuple[float, float] | None = None) -> Figure:
+    """Leave-one-trial-out scores: how well the other trials predict each trial.
+
+    ``doc`` is ``loo.json`` (:func:`bayesaero.pipeline.run_leave_one_out`). Left: per
+    trial the pooled surprise per sample (held-out log predictive density less what the
+    prediction expects of itself, nats) minus the median of the other trials', with the
+    limit ``-limits.lpd_gap`` (dashed); per-channel surprises as small markers. Right: the
+    share of each channel's samples inside the 90 % predictive interval, with 0.9 and the
+    limit ``limits.coverage_90``. Trials named as disagreeing are red. Artists: gids
+    ``"loo-gap"``, ``"loo-gap-limit"``, ``"loo-coverage-<channel>"``, ``"loo-coverage-limit"``.
+    """
+    trials = [t for t in doc["trials"] if t in doc.get("scores", {})]
+    verdict = doc.get("per_trial") or {}
+    flagged = set(doc.get("disagreeing") or [])
+    lim = doc.get("limits") or {}
+    fig = _figure(figsize or (9.0, 1.6 + 0.35 * len(trials)))
+    ax1, ax2 = fig.subplots(1, 2, sharey=True)
+    y = np.arange(len(trials))
+    gaps = [verdict.get(t, {}).get("gap") for t in trials]
+    colors = ["tab:red" if t in flagged else "tab:blue" for t in trials]
+    ax1.barh(y, [g if g is not None else np.nan for g in gaps], color=colors, gid="loo-gap")
+    for i, t in enumerate(trials):
+        med = verdict.get(t, {}).get("others_median")
+        for ch, sc in doc["scores"][t]["channels"].items():
+            if sc.get("n") and med is not None:
+                ax1.plot(sc["surprise_per_sample"] - med, i, "|", color="0.3", ms=8)
+    if lim.get("lpd_gap") is not None:
+        ax1.axvline(-float(lim["lpd_gap"]), color="k", ls="--", lw=1, gid="loo-gap-limit")
+    ax1.axvline(0.0, color="0.5", lw=0.8)
+    ax1.set_yticks(y, trials)
+    ax1.invert_yaxis()
+    ax1.set_xlabel("held-out surprise per sample minus the others' median (nats)")
+    ax1.set_title("Predicted from the other trials")
+    channels = ("V", "hx", "hy", "hz")
+    for k, ch in enumerate(channels):
+        cov = [doc["scores"][t]["channels"].get(ch, {}).get("coverage_90") for t in trials]
+        dy = (k - 1.5) * 0.18
+        ax2.plot([c if c is not None else np.nan for c in cov], y + dy, "o", ms=4, label=ch, gid=f"loo-coverage-{ch}")
+    ax2.axvline(0.9, color="0.5", lw=0.8)
+    if lim.get("coverage_90") is not None:
+        ax2.axvline(float(lim["coverage_90"]), color="k", ls="--", lw=1, gid="loo-coverage-limit")
+    for lab in ax1.get_yticklabels():
+        if lab.get_text() in flagged:
+            lab.set_color("tab:red")
+    ax2.set_xlim(0.0, 1.02)
+    ax2.set_xlabel("share of samples in the 90 % predictive interval")
+    ax2.legend(fontsize=7, loc="lower left")
+    ax2.set_title("Predictive coverage")
+    return fig

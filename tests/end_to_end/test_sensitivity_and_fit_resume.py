@@ -67,7 +67,9 @@ def test_interrupted_study_keeps_finished_variants_and_resumes(campaign, monkeyp
     import bayesaero.pipeline as pipeline
 
     out = campaign / "study"
-    args = ["sensitivity", str(campaign / "campaign"), "--sweep", str(campaign / "sweep.toml"), "--out", str(out)]
+    # Serial: the interruption lands after exactly one finished variant.
+    args = ["sensitivity", str(campaign / "campaign"), "--sweep", str(campaign / "sweep.toml"), "--out", str(out),
+            "--scheduler", "none"]
     real = pipeline.run_sensitivity
 
     def interrupted(*a, progress=None, **kw):

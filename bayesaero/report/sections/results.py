@@ -323,6 +323,48 @@ def sensitivity_section(folder: ResultFolder, ctx: ReportContext) -> list[Block]
     return blocks
 
 
+@folder_section("leave-one-out", title="Leave-one-trial-out", files=("loo.json",), order=82)
+def leave_one_out_section(folder: ResultFolder, ctx: ReportContext) -> list[Block]:
+    """Each trial predicted from the posterior of the others: scores, the verdict, what each trial moves."""
+    from ..posterior import plot_leave_one_out
+
+    d = folder.json("loo.json")
+    named = d.get("disagreeing") or []
+    frac = float(d.get("condition_fraction") or 1.0)
+    how = ("its x0 estimated from its own samples at every draw of the others' weights, every sample scored"
+           if frac >= 1.0 else f"its x0 from the first {100 * frac:.0f} % of its free flight, the rest scored")
+    blocks: list[Block] = [text(
+        f"{len(d.get('trials', []))} trials, each predicted from the {d.get('method')} posterior of the others "
+        f"({how}; {d.get('predictive_draws')} draws). Rule: {d.get('rule')}. "
+        + (f"Disagreeing: {', '.join(named)} (worst {d.get('worst')})." if named else "No trial disagrees."))]
+    blocks.append(figure(f"{folder.id}-scores", "Left: held-out surprise per sample (log predictive density less "
+                         "what the prediction expects of itself) minus the other trials' median, nats; dashed: the "
+                         "limit. Right: share of each channel's samples in the 90 % predictive interval; dashed: "
+                         "the limit. Red: disagreeing trials.", lambda: d, plot_leave_one_out))
+    rows = []
+    for t in d.get("trials", []):
+        v = (d.get("per_trial") or {}).get(t)
+        sc = (d.get("scores") or {}).get(t)
+        if v is None or sc is None:
+            rows.append([t, "failed", (d.get("failed") or {}).get(f"without-{t}"), None, None, None, None])
+            continue
+        ch = sc["channels"]
+        rows.append([t, "disagrees" if v["disagrees"] else "", v["surprise_per_sample"], v["gap"], v["coverage_90"],
+                     ", ".join(f"{c} {ch[c]['coverage_90']:.2f}" for c in ch if ch[c].get("n")),
+                     sc["pooled"]["lpd"]])
+    blocks.append(TableBlock(f"{folder.id}-table", ["trial", "verdict", "surprise (nats/sample)",
+                                                    "minus others' median", "90 % coverage", "per channel",
+                                                    "held-out lpd (nats)"], rows, "Held-out scores per trial"))
+    infl = d.get("influence") or {}
+    if infl:
+        names = sorted({n for v in infl.values() for n in v})
+        blocks.append(TableBlock(f"{folder.id}-influence", ["left out", *names],
+                                 [[t, *(infl[t].get(n) for n in names)] for t in infl],
+                                 "Shift of each weight's posterior mean when the trial is left out, in sds of the "
+                                 "posterior of all trials"))
+    return blocks
+
+
 @folder_section("design", title="Next shots (experiment design)", files=("design.json",), order=85)
 def design_folder_section(folder: ResultFolder, ctx: ReportContext) -> list[Block]:
     """The chosen shots, the ranking of every candidate, the existing trials' contributions, the coverage plot."""
@@ -363,4 +405,5 @@ def provenance_section(ctx: ReportContext) -> list[Block]:
 
 
 __all__ = ["arviz_forest", "arviz_pair", "arviz_ppc", "arviz_rank", "fit_section", "identifiability_section",
-           "most_correlated", "posterior_section", "provenance_section", "sensitivity_section", "worst_weights"]
+           "leave_one_out_section", "most_correlated", "posterior_section", "provenance_section", "sensitivity_section",
+           "worst_weights"]

@@ -268,12 +268,14 @@ def _cmd_leave_one_out(args: argparse.Namespace) -> int:
                                                progress=lambda line: print(line, file=sys.stderr), **opts))
     for key, reason in (doc.get("failed") or {}).items():
         print(f"fold {key} failed: {reason}", file=sys.stderr)
+    for w in doc.get("warnings") or []:
+        print(f"warning: {w}", file=sys.stderr)
     for t in doc["trials"]:
         v = (doc.get("per_trial") or {}).get(t)
         if v is None:
             continue
         gap = "n/a" if v["gap"] is None else f"{v['gap']:+.3f}"
-        print(f"{t}: surprise {v['surprise_per_sample']:+.3f} nats/sample (vs others' median {gap}), "
+        print(f"{t}: surprise {v['surprise_per_sample']:+.3f} nats/sample (minus the others' median: {gap}), "
               f"90 % coverage {v['coverage_90']:.2f}" + ("  <- disagrees" if v["disagrees"] else ""))
     named = doc.get("disagreeing") or []
     print(f"trials that disagree with the rest ({doc['rule']}): {', '.join(named) or '(none)'}")

@@ -585,6 +585,9 @@ def run_leave_one_out(campaign: Campaign | str | os.PathLike, out_dir: str | os.
         "influence": influence,
         "fold_estimates": {k: v["estimates"] for k, v in values.items()},
         "failed": failed,
+        # A NUTS fold whose chains did not converge scores a posterior it does not have.
+        "warnings": [f"fold {k}: the posterior did not converge (R-hat, ESS or divergences)"
+                     for k, v in values.items() if v["estimates"].get("converged") is False],
         "wall_time_s": {k: r.wall_s for k, r in run.results.items() if r.status == "done"},
         "run": {"scheduler": run.scheduler, "n_workers": run.n_workers, "wall_s": time.perf_counter() - t_start,
                 "reused": run.n_reused},

@@ -86,7 +86,8 @@ def test_serial_and_local_cluster_give_the_same_numbers_and_resume(sweep_campaig
     assert main(["sensitivity", camp, "--sweep", sweep, "--out", str(local), "--scheduler", "local",
                  "--workers", "2"]) == 0
     t_local = time.perf_counter() - t
-    print(f"sweep of 3 Laplace variants: serial {t_serial:.1f} s, 2 workers {t_local:.1f} s")
+    with capsys.disabled():
+        print(f"sweep of 3 Laplace variants: serial {t_serial:.1f} s, 2 workers {t_local:.1f} s")
     a, doc_a = _numbers(serial)
     b, doc_b = _numbers(local)
     assert _close(a, b), (a, b)

@@ -426,25 +426,25 @@ def seed_int(text: str) -> int:
     return _integer(text, 0, f"an integer from 0 to {MAX_SEED}", MAX_SEED)
 
 
-def _number(text: str, low: float, what: str) -> float:
-    """A finite float >= ``low`` (argparse type helper; ``what`` says the rule)."""
+def _number(text: str, what: str, ok) -> float:
+    """A finite float for which ``ok(value)`` holds (argparse type helper; ``what`` says the rule)."""
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not math.isfinite(value) or value < low:
+    if not (math.isfinite(value) and ok(value)):
         raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
     return value
 
 
 def nonnegative_float(text: str) -> float:
     """A finite number >= 0 (--progress-every, seconds)."""
-    return _number(text, 0.0, "a finite number >= 0")
+    return _number(text, "a finite number >= 0", lambda v: v >= 0.0)
 
 
 def gamma_bound(text: str) -> float:
     """A collinearity bound: a finite number >= 1 (gamma_K is never below 1)."""
-    return _number(text, 1.0, "a finite number >= 1 (a collinearity index is at least 1)")
+    return _number(text, "a finite number >= 1 (a collinearity index is at least 1)", lambda v: v >= 1.0)
 
 
 def name_list(text: str) -> str:
@@ -503,17 +503,18 @@ def _output_options(p: argparse.ArgumentParser, what: str = "folder to write") -
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
 
 
+def _dask_options(p: argparse.ArgumentParser) -> None:
+    """``--scheduler`` and ``--workers``: the one Dask path (:mod:`bayesaero.parallel`)."""
+    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
+                                                        "or the address of a running Dask scheduler")
+    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+
+
 def _design_parser(sub) -> None:
     """``bayesaero design``: which shots to fire next."""
 
     def positive_number(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-        return value
+        return _number(text, "a positive finite number", lambda v: v > 0)
 
     p = sub.add_parser("design", help="experiment design: rank candidate shots by the information they add",
                        description="Simulate every candidate shot (grids allowed) at the current estimate, score it "
@@ -538,9 +539,7 @@ def _design_parser(sub) -> None:
     p.add_argument("--prior-sd", dest="prior_sd", type=positive_number, default=10.0,
                    help="prior sd of every weight relative to its size (default 10: keeps the criteria finite "
                         "without changing the sd of a determined weight)")
-    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
-                                                        "or the address of a running Dask scheduler")
-    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    _dask_options(p)
     _output_options(p)
     p.set_defaults(func=cmd_design)
 
@@ -549,22 +548,10 @@ def _calibrate_parser(sub) -> None:
     """``bayesaero calibrate``: simulation-based calibration of the Bayesian multiple fit."""
 
     def positive_number(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and 0 < value < 100):
-            raise argparse.ArgumentTypeError(f"must be a number above 0 and below 100, got {text!r}")
-        return value
+        return _number(text, "a number above 0 and below 100", lambda v: 0 < v < 100)
 
     def finite_number(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and abs(value) < 100):
-            raise argparse.ArgumentTypeError(f"must be a finite number (in sds, below 100), got {text!r}")
-        return value
+        return _number(text, "a finite number (in sds, below 100)", lambda v: abs(v) < 100)
 
     from .vehicle import builtin_plans
 
@@ -596,9 +583,7 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--wrong-prior-shift", dest="wrong_prior_shift", type=finite_number, default=0.0,
                    help="a deliberately wrong prior: truths drawn with every free weight's prior mean moved by this "
                         "many sds")
-    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
-                                                        "or the address of a running Dask scheduler")
-    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    _dask_options(p)
     _output_options(p)
     p.set_defaults(func=cmd_calibrate)
 
@@ -735,9 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
     _output_options(p)
     p.add_argument("--cores", type=positive_int, default=None, help="chains sampled at once by a NUTS run with "
                                                                     "--scheduler none")
-    p.add_argument("--scheduler", default="local", help="local (default: a worker process per core), none (serial) "
-                                                        "or the address of a running Dask scheduler")
-    p.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    _dask_options(p)
     loo = p.add_argument_group("leave-one-out", "with --leave-one-out (a sweep file states its own)")
     loo.add_argument("--method", choices=["laplace", "nuts"], default=None, help="posterior of each fold (default laplace)")
     loo.add_argument("--draws", type=positive_int, default=None, help="Laplace draws, or NUTS draws per chain (default 1000)")

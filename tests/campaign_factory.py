@@ -167,3 +167,29 @@ def spiky_channel() -> tuple[np.ndarray, np.ndarray, list[int]]:
     x[7000:7002] += 1e-3  # a huge two-sample spike: its neighbours are not flagged
     x[3000:3010] = np.nan
     return t, x, [1, 5000, 7000, 7001, 9998]
+
+
+def sweep_text(draws: int, seed: int, *extra_variants: str) -> str:
+    """A Laplace sweep over three weights (CD0, Cma0, Cmq0): the baseline, priors ten times
+    wider, and ``extra_variants`` (TOML ``[[variant]]`` tables)."""
+    head = f'method = "laplace"\ndraws = {draws}\nseed = {seed}\n'
+    base = ('[[variant]]\nname = "baseline"\nparameters = ["CD0", "Cma0", "Cmq0"]\n'
+            '[[variant]]\nname = "wide"\nparameters = ["CD0", "Cma0", "Cmq0"]\nprior_width_scale = 10.0\n')
+    return head + base + "".join(v if v.endswith("\n") else v + "\n" for v in extra_variants)
+
+
+def one_trial_sweep_folder(tmp_path_factory, name: str, files: dict[str, str]) -> Path:
+    """A folder with ``campaign/`` (Basic Finner trial case1 cut to 0.08 s at 2 kHz, seed 0)
+    and the given text files (the sweep and its prior files)."""
+    import dataclasses
+
+    from bayesaero.campaign import write_campaign
+    from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+
+    plan = load_plan(builtin_plan_path("basic-finner"))
+    trials = (dataclasses.replace(plan.trials[0], duration_s=0.08, magnetometer_rate_hz=2000.0),)
+    root = tmp_path_factory.mktemp(name)
+    write_campaign(simulate(dataclasses.replace(plan, trials=trials), seed=0), root / "campaign")
+    for file, text in files.items():
+        (root / file).write_text(text)
+    return root

@@ -32,3 +32,4 @@ def demo_run(tmp_path_factory) -> DemoRun:
     with contextlib.redirect_stdout(buf):
         status = main(["demo", "--out", str(out), "--draws", "40", "--tune", "40"])
     return DemoRun(out, status, buf.getvalue().splitlines())
+

@@ -5,37 +5,19 @@ same command resumes; other settings are refused without ``--force``.
 One short Basic Finner trial (0.08 s, 2 kHz), three free weights, Laplace variants.
 """
 
-import dataclasses
 import json
 
 import pytest
 
-from bayesaero.campaign import write_campaign
 from bayesaero.cli import main
-from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+
+from tests.campaign_factory import one_trial_sweep_folder, sweep_text
 
 #: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
 pytestmark = pytest.mark.slow
 
-SWEEP = """
-method = "laplace"
-draws = 800
-seed = 2
-[[variant]]
-name = "baseline"
-parameters = ["CD0", "Cma0", "Cmq0"]
-[[variant]]
-name = "wide"
-parameters = ["CD0", "Cma0", "Cmq0"]
-prior_width_scale = 10.0
-[[variant]]
-name = "tight-cmq"
-parameters = ["CD0", "Cma0", "Cmq0"]
-priors = "tight.toml"
-[[variant]]
-name = "no-cd0"
-parameters = ["Cma0", "Cmq0"]
-"""
+SWEEP = sweep_text(800, 2, '[[variant]]\nname = "tight-cmq"\nparameters = ["CD0", "Cma0", "Cmq0"]\npriors = "tight.toml"',
+                   '[[variant]]\nname = "no-cd0"\nparameters = ["Cma0", "Cmq0"]')
 
 # A prior on Cmq far narrower than the data's information (sd 1 per rad vs a posterior
 # sd of ~14) and 30 per rad off the truth (-474.5 at Mach 2.6): the data cannot overrule it.
@@ -51,13 +33,7 @@ min_relative_width = 0.0
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
-    plan = load_plan(builtin_plan_path("basic-finner"))
-    trials = (dataclasses.replace(plan.trials[0], duration_s=0.08, magnetometer_rate_hz=2000.0),)
-    root = tmp_path_factory.mktemp("sens")
-    write_campaign(simulate(dataclasses.replace(plan, trials=trials), seed=0), root / "campaign")
-    (root / "sweep.toml").write_text(SWEEP)
-    (root / "tight.toml").write_text(TIGHT)
-    return root
+    return one_trial_sweep_folder(tmp_path_factory, "sens", {"sweep.toml": SWEEP, "tight.toml": TIGHT})
 
 
 def test_interrupted_study_keeps_finished_variants_and_resumes(campaign, monkeypatch, capsys):

@@ -17,26 +17,14 @@ import pytest
 
 from bayesaero.campaign import Campaign, write_campaign
 from bayesaero.cli import main
+
+from tests.campaign_factory import one_trial_sweep_folder, sweep_text
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
 #: Long end-to-end runs (posteriors on a cluster): `make test` runs them, `make test-fast` does not.
 pytestmark = pytest.mark.slow
 
-SWEEP = """
-method = "laplace"
-draws = 300
-seed = 4
-[[variant]]
-name = "baseline"
-parameters = ["CD0", "Cma0", "Cmq0"]
-[[variant]]
-name = "wide"
-parameters = ["CD0", "Cma0", "Cmq0"]
-prior_width_scale = 10.0
-[[variant]]
-name = "no-cd0"
-parameters = ["Cma0", "Cmq0"]
-"""
+SWEEP = sweep_text(300, 4, '[[variant]]\nname = "no-cd0"\nparameters = ["Cma0", "Cmq0"]')
 
 #: (trial, alpha0 deg, beta0 deg, q0 rad/s, r0 rad/s) of the leave-one-out campaigns.
 YAW_STARTS = (("t1", 4.0, 2.0, -2.0, 3.0), ("t2", 1.0, -3.0, 2.0, 1.0), ("t3", 3.0, 3.0, 1.0, -2.0),
@@ -47,12 +35,7 @@ SHIFTED, CMA0_SHIFT = "t3", 1.0
 
 @pytest.fixture(scope="module")
 def sweep_campaign(tmp_path_factory):
-    plan = load_plan(builtin_plan_path("basic-finner"))
-    trials = (dataclasses.replace(plan.trials[0], duration_s=0.08, magnetometer_rate_hz=2000.0),)
-    root = tmp_path_factory.mktemp("sens-dask")
-    write_campaign(simulate(dataclasses.replace(plan, trials=trials), seed=0), root / "campaign")
-    (root / "sweep.toml").write_text(SWEEP)
-    return root
+    return one_trial_sweep_folder(tmp_path_factory, "sens-dask", {"sweep.toml": SWEEP})
 
 
 def _numbers(out):

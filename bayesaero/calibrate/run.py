@@ -200,6 +200,43 @@ def _read_replicates(out: Path, replicates: int, settings: Mapping[str, Any]) ->
     return done, failed
 
 
+#: Largest share of failed replicates with which the ranks can show calibration: the
+#: finished replicates' ranks are conditional on the estimation succeeding, so the truths
+#: it fails on are missing from them (measured on the built-in Basic Finner with Laplace:
+#: 4 of 6 and 6 of 11 failed, in the fit or at a non-Gaussian mode).
+MAX_FAILED_FRACTION = 0.05
+
+
+def verdict_of(pooled: Mapping[str, Mapping[str, Any]], per: Mapping[str, Mapping[str, Any]], n_done: int,
+               n_failed: int) -> tuple[str, list[str]]:
+    """The verdict of a calibration and its reasons.
+
+    "calibrated": at most :data:`MAX_FAILED_FRACTION` of the replicates failed, both pooled
+    90 % coverages are inside their binomial 95 % bands and no quantity's rank ECDF leaves
+    its simultaneous band. "miscalibrated": a coverage or an ECDF says so (naming which).
+    "not shown: too many failed replicates": the finished ones look calibrated, but too
+    many failed for their ranks to show it. "not enough replicates": fewer than 2 finished.
+    """
+    if n_done < 2:
+        return "not enough replicates", []
+    reasons = []
+    for label, c in pooled.items():
+        if c["inside_band"] is False:
+            reasons.append(f"pooled 90 % coverage of the {label.replace('_', ' ')} {c['rate']:.3f} is outside "
+                           f"the binomial 95 % band [{c['band'][0]:.3f}, {c['band'][1]:.3f}]")
+    outside = [n for n, q in per.items() if q["uniformity"]["outside_band"]]
+    if outside:
+        reasons.append(f"rank ECDF outside its simultaneous {BAND_PROB:.0%} band: {', '.join(outside)}")
+    verdict = "miscalibrated" if reasons else "calibrated"
+    total = n_done + n_failed
+    if n_failed > MAX_FAILED_FRACTION * total:
+        reasons.append(f"{n_failed} of {total} replicates failed (more than {MAX_FAILED_FRACTION:.0%}): the ranks of "
+                       "the others leave out the truths the estimation fails on, so they cannot show calibration")
+        if verdict == "calibrated":
+            verdict = "not shown: too many failed replicates"
+    return verdict, reasons
+
+
 def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Sequence[str],
               groups: Mapping[str, str]) -> dict[str, Any]:
     """``calibration.json`` from the replicate files in ``out/replicates``.
@@ -209,8 +246,8 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
     binomial band of a calibrated method, the simultaneous ECDF band and the ``pot_c``
     test. Pooled: the 90 % coverage of the shared weights and of the derived quantities.
     ``verdict``: "calibrated" when both pooled coverages are inside their binomial 95 %
-    bands and no quantity's rank ECDF leaves its simultaneous 99 % band; "miscalibrated"
-    otherwise (naming why); "not enough replicates" below 2 finished.
+    bands, no quantity's rank ECDF leaves its simultaneous 99 % band and few replicates
+    failed (:func:`verdict_of`).
     """
     from ..bayes.sbc import coverage, summarize_quantity
 
@@ -225,18 +262,7 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
         hits = [r["quantities"][n]["in_90"] for r in done for n in names
                 if groups.get(n) == g and n in r.get("quantities", {})]
         pooled[label] = coverage(np.array(hits, bool), 0.9)
-    reasons = []
-    if len(done) < 2:
-        verdict = "not enough replicates"
-    else:
-        for label, c in pooled.items():
-            if c["inside_band"] is False:
-                reasons.append(f"pooled 90 % coverage of the {label.replace('_', ' ')} {c['rate']:.3f} is outside "
-                               f"the binomial 95 % band [{c['band'][0]:.3f}, {c['band'][1]:.3f}]")
-        outside = [n for n, q in per.items() if q["uniformity"]["outside_band"]]
-        if outside:
-            reasons.append(f"rank ECDF outside its simultaneous {BAND_PROB:.0%} band: {', '.join(outside)}")
-        verdict = "miscalibrated" if reasons else "calibrated"
+    verdict, reasons = verdict_of(pooled, per, len(done), len(failed))
     timing = [r.get("timing_s", {}).get("total") for r in done]
     timing = [t for t in timing if isinstance(t, (int, float))]
     redrawn = sum(len(r.get("rejected_truths") or []) for r in done)

@@ -54,3 +54,25 @@ def test_page_and_figures_name_the_quantity_outside_its_band(tmp_path):
     assert {"ecdf_weights.png", "ranks_weights.png", "ecdf_derived.png", "report.html"} <= names
     page = (tmp_path / "report.html").read_text()
     assert "Verdict: miscalibrated" in page and "rep-00060" in page and "OUTSIDE" in page
+
+
+def test_many_failed_replicates_keep_the_verdict_from_calibrated():
+    """Ranks of the replicates that finished leave out the truths the estimation fails on:
+    above 5 % failures the check says it cannot show calibration (issue 13: failures are
+    counted, never dropped)."""
+    from bayesaero.calibrate.run import MAX_FAILED_FRACTION, verdict_of
+
+    rng = np.random.default_rng(7)
+    per = {"Cma0": summarize_quantity(_rows(rng, 100, 1.0))}
+    hits = np.r_[np.ones(90, bool), np.zeros(10, bool)]
+    pooled = {"shared_weights": coverage(hits, 0.9), "derived_quantities": coverage(hits, 0.9)}
+    assert verdict_of(pooled, per, 100, 0) == ("calibrated", [])
+    allowed = int(MAX_FAILED_FRACTION * 105)
+    assert verdict_of(pooled, per, 100, allowed)[0] == "calibrated"
+    verdict, reasons = verdict_of(pooled, per, 100, 20)
+    assert verdict == "not shown: too many failed replicates"
+    assert "20 of 120 replicates failed" in reasons[0]
+    bad = {"Cma0": summarize_quantity(_rows(rng, 100, 2.0))}
+    verdict, reasons = verdict_of(pooled, bad, 100, 20)
+    assert verdict == "miscalibrated" and len(reasons) == 2
+    assert verdict_of(pooled, per, 1, 0)[0] == "not enough replicates"

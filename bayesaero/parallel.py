@@ -78,7 +78,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -238,6 +238,17 @@ def _read_result(path: Path, task: Task) -> TaskResult | None:
     return TaskResult(doc["key"], doc["status"], doc.get("value"), doc.get("reason"), doc.get("kind"),
                       float(doc.get("wall_s") or 0.0), str(doc.get("worker") or ""), doc["fingerprint"], True,
                       doc.get("traceback"), list(doc.get("notes") or []))
+
+
+def stored_results(out_dir: str | os.PathLike, tasks: Sequence[Task]) -> dict[str, TaskResult]:
+    """``{key: TaskResult}`` of the tasks whose result an earlier (or interrupted) :func:`run_many`
+    stored in ``out_dir`` with the same fingerprint, in task order (done and failed)."""
+    got = {}
+    for t in tasks:
+        r = _read_result(result_path(out_dir, t.key), t)
+        if r is not None:
+            got[t.key] = r
+    return got
 
 
 def _write_result(out_dir: Path | None, result: TaskResult) -> None:

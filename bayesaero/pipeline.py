@@ -387,21 +387,10 @@ def _start_document(campaign: Campaign, out: Path, free, command: str | None, fo
 
 
 def _stored_values(out_dir: Path, tasks) -> dict[str, Any]:
-    """``{key: value}`` of the tasks finished in ``out_dir`` by an earlier (or interrupted) :func:`run_many`."""
-    import json
+    """The tasks finished in ``out_dir`` by an earlier (or interrupted) :func:`run_many`."""
+    from .parallel import DONE, stored_results
 
-    from .parallel import DONE, result_path
-
-    got = {}
-    for t in tasks:
-        try:
-            doc = json.loads(result_path(out_dir, t.key).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            continue
-        if isinstance(doc, dict) and doc.get("key") == t.key and doc.get("fingerprint") == t.fingerprint \
-                and doc.get("status") == DONE:
-            got[t.key] = doc
-    return got
+    return {k: r for k, r in stored_results(out_dir, tasks).items() if r.status == DONE}
 
 
 def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.PathLike, out_dir: str | os.PathLike, *,
@@ -469,12 +458,12 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
 
     def keep_finished() -> None:
         """Each finished variant's estimates.json and variant.json in its folder (also after Ctrl-C)."""
-        for key, doc in _stored_values(task_dir, tasks).items():
+        for key, r in _stored_values(task_dir, tasks).items():
             marker = task_dir / key / "variant.json"
             if not marker.is_file():
-                write_json(task_dir / key / "estimates.json", doc["value"])
+                write_json(task_dir / key / "estimates.json", r.value)
                 write_json(marker, {"name": key, "method": sw.method, "status": "complete",
-                                    "wall_time_s": doc.get("wall_s"), "worker": doc.get("worker")})
+                                    "wall_time_s": r.wall_s, "worker": r.worker})
 
     try:
         run = run_many(tasks, variant_task, scheduler=scheduler, workers=workers, out_dir=task_dir,

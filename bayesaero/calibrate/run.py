@@ -182,21 +182,15 @@ def run_calibration(
 
 def _read_replicates(out: Path, replicates: int, settings: Mapping[str, Any]) -> tuple[list[dict], dict[str, dict]]:
     """Finished replicate documents and failures (index -> reason) of this run's settings."""
-    from ..parallel import DONE, FAILED, result_path
+    from ..parallel import DONE, Task, stored_results
 
+    keys = [Task(f"rep-{i:05d}", fingerprint=fingerprint(settings, i)) for i in range(replicates)]
     done, failed = [], {}
-    for i in range(replicates):
-        key = f"rep-{i:05d}"
-        try:
-            r = json.loads(result_path(out / "replicates", key).read_text())
-        except (OSError, ValueError):
-            continue
-        if r.get("key") != key or r.get("fingerprint") != fingerprint(settings, i):
-            continue
-        if r.get("status") == DONE:
-            done.append(r["value"])
-        elif r.get("status") == FAILED:
-            failed[key] = {"reason": r.get("reason"), "kind": r.get("kind")}
+    for key, r in stored_results(out / "replicates", keys).items():
+        if r.status == DONE:
+            done.append(r.value)
+        else:
+            failed[key] = {"reason": r.reason, "kind": r.kind}
     return done, failed
 
 

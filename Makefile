@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-fast bench setup clean
+.PHONY: demo test test-fast test-long bench setup clean
 
 setup: $(STAMP)
 
@@ -20,15 +20,21 @@ demo: $(STAMP)
 	$(BIN)/bayesaero demo --out reports/demo --force
 
 # The import contracts of pyproject.toml (docs/ARCHITECTURE.md) first: a wrong import fails fast.
+# The tests marked long (statistical checks on long posteriors and studies) run in test-long.
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -q --durations=25
+	$(BIN)/python -m pytest -q -m 'not long' --durations=25
 
-# Everything but the long end-to-end runs (tests marked slow: posteriors, the demo, notebooks).
+# Unit and reference tests only (not the end-to-end runs marked slow, nor the long ones).
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m 'not slow'
+	$(BIN)/python -m pytest -q -m 'not slow and not long'
 
-bench: $(STAMP)
+# The long tier: posteriors of the built-in campaigns, leave-one-trial-out, Dask studies and
+# calibration runs, the interrupted sampler, the posterior notebook (about 15 min on 2 cores).
+test-long: $(STAMP)
+	$(BIN)/python -m pytest -q -m long --durations=25
+
+bench: $(STAMP) test-long
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
 	$(BIN)/python benchmarks/bench_collinearity.py --out benchmarks/collinearity.json
 	$(BIN)/python benchmarks/bench_fit.py --out benchmarks/fit.json

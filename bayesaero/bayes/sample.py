@@ -26,6 +26,7 @@ import os
 import signal
 import threading
 import time
+import weakref
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -113,6 +114,25 @@ def _nutpie_seed(seed: int) -> int:
     return int(np.random.default_rng(seed).spawn(1)[0].integers(2**30))
 
 
+#: nutpie's compiled form of each PyMC model, built once per process (:func:`compiled_nutpie`).
+_COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def compiled_nutpie(pymc_model: pm.Model) -> Any:
+    """nutpie's compiled model of ``pymc_model``, compiled on first use and kept with the model.
+
+    Compiling takes 10-25 s per model even when PyTensor's numba cache holds the logp graph
+    (nutpie's C callbacks are rebuilt in every process): chains sampled one after the other
+    share one compilation, and forked chains inherit the parent's (:func:`_sample_chains`).
+    """
+    got = _COMPILED.get(pymc_model)
+    if got is None:
+        import nutpie
+
+        got = _COMPILED[pymc_model] = nutpie.compile_pymc_model(pymc_model, backend="numba")
+    return got
+
+
 def _run_chain(pymc_model: pm.Model, kwargs: Mapping[str, Any], seed: int, chain: int, chain_dir: Path | None,
                tags: Mapping[str, Any], progress: SamplingProgress | None = None) -> dict[str, xr.Dataset]:
     """Sample one chain (seed ``seed + 7919 * chain``); write its checkpoint when asked.
@@ -132,7 +152,7 @@ def _run_chain(pymc_model: pm.Model, kwargs: Mapping[str, Any], seed: int, chain
         else:
             import nutpie
 
-            compiled = nutpie.compile_pymc_model(pymc_model, backend="numba")
+            compiled = compiled_nutpie(pymc_model)
             tree = _as_tree(nutpie.sample(
                 compiled, draws=int(kw["draws"]), tune=max(int(kw["tune"]), 1), chains=1, cores=1,
                 seed=_nutpie_seed(chain_seed), save_warmup=False, progress_bar=False,
@@ -181,7 +201,7 @@ def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int,
     time: nutpie 0.16 runs the chains of this model on one worker thread here (measured:
     the second worker accumulates ~1 s of CPU over a whole run), so on two cores the
     chains are sampled in separate processes. The model (and its compiled engine) is
-    inherited by ``fork``; each child compiles its own logp. Each finished chain is
+    inherited by ``fork``, with nutpie's compiled logp (:func:`compiled_nutpie`). Each finished chain is
     written to ``chain_dir`` at once, so an interrupted run keeps it and a re-run with
     the same settings only samples the others.
     """
@@ -201,6 +221,10 @@ def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int,
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
+        if kwargs.get("nuts_sampler") != "pymc":
+            # Compiled once here, before the fork: the chains inherit it instead of each compiling its own.
+            with _interrupt_guard("compiling the sampler"):
+                compiled_nutpie(pymc_model)
         _FORKED.update(pymc_model=pymc_model, kwargs=dict(kwargs), seed=int(seed), chain_dir=chain_dir,
                        tags=dict(tags), progress=progress)
         try:

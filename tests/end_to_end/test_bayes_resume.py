@@ -19,8 +19,8 @@ import xarray as xr
 from bayesaero.campaign import write_campaign
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
-#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
-pytestmark = pytest.mark.slow
+#: Statistical checks on long posteriors or studies: `make test-long` (and `make bench`) runs them, `make test` does not.
+pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 #: Draws per chain: what is checked is the bookkeeping of chains (kept, reused, merged), not
 #: the posterior's quality (test_bayes_sample.py, benchmarks/bench_bayes.py); chain 1 still

@@ -15,8 +15,8 @@ from bayesaero.bayes.laplace import laplace
 from bayesaero.bayes.priors import coefficient_design, envelope_pressure
 from bayesaero.fit import fit_campaign
 
-#: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
-pytestmark = pytest.mark.slow
+#: Statistical checks on long posteriors or studies: `make test-long` (and `make bench`) runs them, `make test` does not.
+pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 #: Posterior probability that counts as "shows": the truth's sign at 95 %.
 SIGN_PROBABILITY = 0.95

@@ -42,6 +42,7 @@ def _values(out):
     return {p.stem: json.loads(p.read_text()) for p in sorted((out / "replicates").glob("rep-*.json"))}
 
 
+@pytest.mark.long
 def test_dask_run_interrupted_after_two_resumes_the_other_two_and_equals_a_serial_run(tiny_plan, tmp_path):
     dask_out, serial_out = tmp_path / "dask", tmp_path / "serial"
 
@@ -76,6 +77,7 @@ def test_dask_run_interrupted_after_two_resumes_the_other_two_and_equals_a_seria
     assert (serial_out / "calibration.json").is_file()
 
 
+@pytest.mark.long
 def test_noise_understated_twice_is_flagged_as_miscalibrated(tiny_plan, tmp_path):
     doc = run_calibration(tiny_plan, tmp_path / "wrong", replicates=5, scheduler="none", progress=False,
                           noise_scale=0.5, **OPTIONS)
@@ -127,6 +129,7 @@ def test_truths_follow_the_prior_and_the_launch_direction(tiny_plan):
     assert np.all(np.array([t.values[held] for t in truths]) == prior.fixed_values[held])
 
 
+@pytest.mark.long
 def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, capsys):
     """The command from a plan file: the files, the summary lines, a re-run that has nothing to do
     and a larger --replicates that reuses the finished replicates."""

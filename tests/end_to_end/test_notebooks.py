@@ -16,7 +16,12 @@ pytestmark = pytest.mark.slow
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.ipynb"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+#: Notebooks that sample a posterior: the long tier (`make test-long`).
+LONG_NOTEBOOKS = {"02_posterior_analysis.ipynb"}
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.long) if p.name in LONG_NOTEBOOKS else p
+                                  for p in NOTEBOOKS], ids=[p.name for p in NOTEBOOKS])
 def test_notebook_runs(path, tmp_path, monkeypatch):
     """Run the code cells of ``path`` with the folder ``tmp_path`` as working directory."""
     cells = [c for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code"]

@@ -36,6 +36,7 @@ def campaign(tmp_path_factory):
     return one_trial_sweep_folder(tmp_path_factory, "sens", {"sweep.toml": SWEEP, "tight.toml": TIGHT})
 
 
+@pytest.mark.long
 def test_interrupted_study_keeps_finished_variants_and_resumes(campaign, monkeypatch, capsys):
     """KeyboardInterrupt after the first variant: exit 130, that variant's estimates
     readable; the re-run keeps it (not recomputed) and finishes the others; the narrow,

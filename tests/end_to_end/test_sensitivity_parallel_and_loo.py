@@ -21,8 +21,8 @@ from bayesaero.cli import main
 from tests.campaign_factory import one_trial_sweep_folder, sweep_text
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
-#: Long end-to-end runs (posteriors on a cluster): `make test` runs them, `make test-fast` does not.
-pytestmark = pytest.mark.slow
+#: Statistical checks on long posteriors or studies: `make test-long` (and `make bench`) runs them, `make test` does not.
+pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 SWEEP = sweep_text(300, 4, '[[variant]]\nname = "no-cd0"\nparameters = ["Cma0", "Cmq0"]')
 

@@ -1,6 +1,13 @@
 """Shared fixtures: built-in plans, their seed-0 campaigns and the space probe's multiple fit,
 each built once per session (campaign arrays are read-only, so sharing them is safe), and
-engine cases. Compiled kernels are cached on disk (``BAYESAERO_CACHE``)."""
+engine cases. Compiled kernels are cached on disk (``BAYESAERO_CACHE``).
+
+Under pytest-xdist (``make test`` runs two workers): the engine's numba cache is built by
+the controller before the workers start (two processes writing the same cache entries can
+crash, as with Dask workers: :func:`bayesaero.parallel.warm_engine_cache`), and every test
+module is one scheduling group, so a module-scoped fixture (a posterior, a fit) is computed
+once; the modules that read the demo's output share one group with the demo.
+"""
 
 from __future__ import annotations
 
@@ -40,6 +47,23 @@ def space_probe_fit(space_probe_campaign, tmp_path_factory):
 
     _, doc, _ = fit_campaign(space_probe_campaign, "multiple", tmp_path_factory.mktemp("space_probe_fit"), None)
     return doc
+
+
+#: Modules that read the ``demo_run`` fixture (tests/end_to_end/conftest.py): one xdist group.
+DEMO_READERS = {"test_demo.py", "test_report_sources.py", "test_report_browser.py"}
+
+
+def pytest_configure(config):
+    if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
+        from bayesaero.parallel import warm_engine_cache
+
+        warm_engine_cache()
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("demo" if name in DEMO_READERS else str(item.path)))
 
 
 def plan_case(plan, trial, duration_s=None, radar_hz=None, mag_hz=None):

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,6 +52,9 @@ from ..errors import InputError, IntegrationError, Problem
 from ..names import INITIAL_STATE_NAMES
 from ..problem import LaunchDirection, ParameterLayout, TrialData
 from ..vehicle import Envelope
+
+if TYPE_CHECKING:
+    from .uncertainty import Uncertainty
 
 #: Factor between the rms residual of a failed proposal and the best rms seen so far:
 #: the cost of a failed proposal is ``FAILED_COST_FACTOR**2`` times the best cost.

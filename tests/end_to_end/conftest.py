@@ -1,6 +1,6 @@
 """The demo's output, made once per session and shared by the tests that read it.
 
-``bayesaero demo`` with a short posterior (2 x 40 draws after 40) takes most of the
+``bayesaero demo`` with a short posterior (2 x 20 draws after 20) takes most of the
 end-to-end suite's time; the demo test and the report tests read the same folder instead
 of running it twice.
 """
@@ -26,10 +26,10 @@ class DemoRun:
 
 @pytest.fixture(scope="session")
 def demo_run(tmp_path_factory) -> DemoRun:
-    """``bayesaero demo --draws 40 --tune 40`` into a session folder: its folder, exit status and printed lines."""
+    """``bayesaero demo --draws 20 --tune 20`` into a session folder: its folder, exit status and printed lines."""
     out = tmp_path_factory.mktemp("demo-run") / "demo"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        status = main(["demo", "--out", str(out), "--draws", "40", "--tune", "40"])
+        status = main(["demo", "--out", str(out), "--draws", "20", "--tune", "20"])
     return DemoRun(out, status, buf.getvalue().splitlines())
 

@@ -1,6 +1,6 @@
 """``bayesaero demo`` end to end (the main job of ``make demo``), with a short posterior.
 
-The full demo samples 2 x 1000 after 1000 (about 350 s); here 2 x 40 after 40, so
+The full demo samples 2 x 1000 after 1000 (about 350 s); here 2 x 20 after 20, so
 the posterior is not expected to converge: the test checks that every stage writes its
 files and says what it found, not the numbers of the benchmark (benchmarks/bayes.json).
 """

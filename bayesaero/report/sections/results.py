@@ -202,8 +202,16 @@ def arviz_pair(folder: ResultFolder, names: Sequence[str]) -> Any:
                   marginal=True, marginal_kind="kde", figure_kwargs={"figsize": (2.6 * n, 2.4 * n)})
 
 
+#: Predicted curves drawn per panel by the posterior predictive check (ArviZ's default).
+PPC_CURVES = 50
+
+
 def arviz_ppc(folder: ResultFolder, var_names: Sequence[str]) -> Any:
-    return _arviz("plot_ppc_dist", folder.datatree, var_names=list(var_names))
+    # A short posterior holds fewer predictive draws than ArviZ's default 50 curves, which
+    # ArviZ would warn about (and the report's warnings-as-failures would drop the figure).
+    pp = folder.datatree["posterior_predictive"]
+    n = int(pp.sizes.get("chain", 1) * pp.sizes.get("draw", 1))
+    return _arviz("plot_ppc_dist", folder.datatree, var_names=list(var_names), num_samples=min(PPC_CURVES, n))
 
 
 @folder_section("sample", title="Posterior", files=("posterior.nc", "diagnostics.json", "estimates.json"), order=70)

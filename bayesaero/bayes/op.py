@@ -19,8 +19,9 @@ log-likelihood is a smooth function of the parameters; re-choosing the step per
 evaluation would make it piecewise.
 
 The same ``numba.njit`` kernel serves :meth:`perform` (Python mode) and pytensor's numba
-backend (registered with ``numba_funcify``), so PyMC's ``compile_logp`` and nutpie
-compile the model without an object-mode fallback. A flight that leaves the model's
+backend (registered with a cache key, :func:`numba_cache_key`), so PyMC's ``compile_logp``
+and nutpie compile the model without an object-mode fallback, and PyTensor can cache the
+whole logp graph on disk. A flight that leaves the model's
 domain (tumbling, V -> 0, non-finite state) returns ``-inf`` and a zero gradient so that
 the sampler rejects the proposal instead of crashing.
 """
@@ -30,7 +31,7 @@ from __future__ import annotations
 import hashlib
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numba
 import numpy as np
@@ -42,7 +43,7 @@ from pytensor.link.numba.dispatch.basic import register_funcify_and_cache_key
 
 from ..aero import AeroDescription
 from ..engine import RK4, codegen
-from ..names import DYNAMIC_STATES
+from ..names import DYNAMIC_STATES, STATES
 from ..problem import TrialData
 
 N_X0 = len(DYNAMIC_STATES)
@@ -55,16 +56,74 @@ def _c(a, dtype=float) -> np.ndarray:
     return np.ascontiguousarray(np.array(a, dtype=dtype))
 
 
-def _generic_kernel():
-    """The log-likelihood kernel with the packed trial data as arguments.
+#: The kernel body, compiled once per process (:func:`_generic_kernel`).
+_GENERIC: dict[str, Any] = {}
 
-    It is :func:`campaign_loglik` of the engine's generated module
-    (:mod:`bayesaero.engine._integrator_src`), in numba's disk cache with the integrator:
-    every campaign, every process (chain, worker, calibration replicate) loads the one
-    compiled function; only :func:`make_kernel`'s thin closure for pytensor's numba backend
-    is compiled per campaign.
+
+def _generic_kernel():
+    """The log-likelihood kernel with the packed trial data as arguments, compiled once per process.
+
+    Every campaign (every calibration replicate, every sweep variant) calls this one
+    compiled function; only :func:`make_kernel`'s thin closure for pytensor's numba
+    backend is compiled per campaign. Before, the whole body closed over each campaign's
+    data and was compiled anew for each (about 38 s per model on this machine), which
+    dominated a Laplace replicate of ``bayesaero calibrate``.
     """
-    return codegen.kernels().campaign_loglik
+    if "kernel" in _GENERIC:
+        return _GENERIC["kernel"]
+    integrate = codegen.kernels().integrate
+    n_state = len(STATES)
+
+    @numba.njit(cache=False)
+    def generic(values, x0, sigma, active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym,
+                min_speed, max_angle, nu):
+        n = x0.shape[0]
+        n_a = active.shape[0]
+        n_p = N_X0 + n_a
+        ll = np.empty(n)
+        gv = np.zeros((n, n_a))
+        gx = np.zeros((n, N_X0))
+        gs = np.zeros((n, 4))
+        for i in range(n):
+            W = np.zeros((6, 7))
+            for q in range(n_a):
+                W[active[q, 0], active[q, 1]] = values[i, q]
+            x = np.zeros(n_state)
+            for j in range(N_X0):
+                x[j] = x0[i, j]
+            limits = np.array([min_speed * x0[i, 0], max_angle, max_angle, 0.0])
+            wm = np.empty(3)
+            for c in range(3):
+                wm[c] = 1.0 / sigma[i, 1 + c]
+            grad = np.zeros(n_p)
+            dsig = np.zeros(4)
+            status = np.zeros(2)
+            y_r = yr[r_off[i]:r_off[i + 1]].copy()
+            y_m = ym[m_off[i]:m_off[i + 1]].copy()
+            l = integrate(x, W, kc[i].copy(), mref.copy(), abar.copy(), active.copy(), H[i].copy(), A[i].copy(),
+                          off[i].copy(), t0[i], h[i], tr[r_off[i]:r_off[i + 1]].copy(),
+                          tm[m_off[i]:m_off[i + 1]].copy(), np.zeros(0), True, limits, 1, y_r, y_m,
+                          1.0 / sigma[i, 0], wm, nu, np.empty(0), np.empty((0, n_p)), np.empty((0, 3)),
+                          np.empty((0, 3, n_p)), np.empty((0, n_state)), grad, dsig, status)
+            ok = status[0] == 0 and math.isfinite(l)
+            for j in range(n_p):
+                if not math.isfinite(grad[j]):
+                    ok = False
+            if not ok:
+                # Outside the model's domain: reject the proposal (zero gradient).
+                ll[i] = -np.inf
+                continue
+            ll[i] = l
+            for j in range(N_X0):
+                gx[i, j] = grad[j]
+            for q in range(n_a):
+                gv[i, q] = grad[N_X0 + q]
+            for c in range(4):
+                gs[i, c] = dsig[c]
+        return ll, gv, gx, gs
+
+    _GENERIC["kernel"] = generic
+    return generic
 
 
 def pack(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0) -> tuple:
@@ -117,8 +176,8 @@ def make_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float
     @numba.njit(cache=False)
     def kernel(values, x0, sigma):
         # numba freezes the closure's arrays as read-only constants; the copies give the
-        # cached kernel the writable array types it was compiled for, instead of compiling
-        # it again for read-only ones (about 5 s per process, measured).
+        # kernel the writable array types it was already compiled for in this process,
+        # instead of compiling it again for read-only ones (about 5 s, measured).
         return generic(values, x0, sigma, active.copy(), mref.copy(), abar.copy(), kc.copy(), H.copy(), A.copy(),
                        off.copy(), t0.copy(), h.copy(), r_off.copy(), m_off.copy(), tr.copy(), yr.copy(), tm.copy(),
                        ym.copy(), min_speed, max_angle, nu_)

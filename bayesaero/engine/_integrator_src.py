@@ -1,5 +1,4 @@
-# The RK4 integrator with forward sensitivities, the fused log-likelihood and its batch over
-# the trials of a campaign (campaign_loglik, the kernel of bayes.op.CampaignLogLik). This file is
+# The RK4 integrator with forward sensitivities and the fused log-likelihood. This file is
 # never imported: codegen._generate_source appends its text to the generated module, after
 # the kernels it calls (value_kernel, jacobian_kernel, position_rates, sens_rhs and
 # magnetometer), so that numba's disk cache is keyed on that one module, whose name hashes
@@ -247,60 +246,3 @@ def integrate(x0, W, k, mref, abar, active, H, A, offset, t0, h, t_radar, t_mag,
             Sd, Sd1 = Sd1, Sd
         n += 1
     return ll
-
-
-@nb.njit(cache=True)
-def campaign_loglik(values, x0, sigma, active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym,
-                    min_speed, max_angle, nu):
-    """Log-likelihood of every trial of a campaign and its gradients (bayes.op.CampaignLogLik).
-
-    Trial i is integrated (mode 1, with sensitivities) from x0[i] with the weights
-    values[i] (order of ``active``); its samples are the slices r_off[i]:r_off[i+1] and
-    m_off[i]:m_off[i+1] of the packed radar and magnetometer arrays. Returns ll (n,),
-    d ll/d values (n, n_a), d ll/d x0 (n, 9), d ll/d sigma (n, 4); a flight that leaves the
-    model's domain gives -inf and a zero gradient (the sampler rejects the proposal).
-    """
-    n = x0.shape[0]
-    n_a = active.shape[0]
-    n_p = N_DYN + n_a
-    ll = np.empty(n)
-    gv = np.zeros((n, n_a))
-    gx = np.zeros((n, N_DYN))
-    gs = np.zeros((n, 4))
-    for i in range(n):
-        W = np.zeros((6, 7))
-        for q in range(n_a):
-            W[active[q, 0], active[q, 1]] = values[i, q]
-        x = np.zeros(N_STATE)
-        for j in range(N_DYN):
-            x[j] = x0[i, j]
-        limits = np.array([min_speed * x0[i, 0], max_angle, max_angle, 0.0])
-        wm = np.empty(3)
-        for c in range(3):
-            wm[c] = 1.0 / sigma[i, 1 + c]
-        grad = np.zeros(n_p)
-        dsig = np.zeros(4)
-        status = np.zeros(2)
-        y_r = yr[r_off[i]:r_off[i + 1]].copy()
-        y_m = ym[m_off[i]:m_off[i + 1]].copy()
-        l = integrate(x, W, kc[i].copy(), mref.copy(), abar.copy(), active.copy(), H[i].copy(), A[i].copy(),
-                      off[i].copy(), t0[i], h[i], tr[r_off[i]:r_off[i + 1]].copy(),
-                      tm[m_off[i]:m_off[i + 1]].copy(), np.zeros(0), True, limits, 1, y_r, y_m,
-                      1.0 / sigma[i, 0], wm, nu, np.empty(0), np.empty((0, n_p)), np.empty((0, 3)),
-                      np.empty((0, 3, n_p)), np.empty((0, N_STATE)), grad, dsig, status)
-        ok = status[0] == 0 and math.isfinite(l)
-        for j in range(n_p):
-            if not math.isfinite(grad[j]):
-                ok = False
-        if not ok:
-            # Outside the model's domain: reject the proposal (zero gradient).
-            ll[i] = -np.inf
-            continue
-        ll[i] = l
-        for j in range(N_DYN):
-            gx[i, j] = grad[j]
-        for q in range(n_a):
-            gv[i, q] = grad[N_DYN + q]
-        for c in range(4):
-            gs[i, c] = dsig[c]
-    return ll, gv, gx, gs

@@ -98,7 +98,9 @@ def tiny_campaign():
     return simulate(dataclasses.replace(plan, trials=trials), seed=0)
 
 
-@pytest.mark.parametrize("sampler", ["nutpie", "pymc"])
+#: PyMC's own sampler compiles the model with PyTensor's C backend (about 40 s on a loaded
+#: 2-core machine): the long tier (`make test-long`) checks its progress path.
+@pytest.mark.parametrize("sampler", ["nutpie", pytest.param("pymc", marks=pytest.mark.long)])
 def test_sample_reports_progress_of_forked_chains(tiny_campaign, sampler):
     lines = []
     sample(tiny_campaign, draws=20, tune=20, chains=2, cores=2, seed=3, sampler=sampler, free=["CD0", "Cma0"],

@@ -60,10 +60,20 @@ def pytest_configure(config):
         warm_engine_cache()
 
 
+#: Modules with the longest set-up, started first so that no worker is left with one at the end.
+FIRST = ("demo", "test_bayes_sample.py", "test_bayes_progress.py", "test_fit_campaign.py")
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group("demo" if name in DEMO_READERS else str(item.path)))
+
+    def rank(item):
+        name = "demo" if item.path.name in DEMO_READERS else item.path.name
+        return FIRST.index(name) if name in FIRST else len(FIRST)
+
+    items.sort(key=rank)  # stable: the order inside a module is kept
 
 
 def plan_case(plan, trial, duration_s=None, radar_hz=None, mag_hz=None):

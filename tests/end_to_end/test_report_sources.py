@@ -99,7 +99,6 @@ def test_report_of_a_fit_alone(demo_run, campaign, tmp_path):
     assert all(_figure_ids(page).values())
 
 
-@pytest.mark.long
 def test_report_of_a_posterior_alone_through_the_command_line(demo_run, tmp_path, capsys):
     out = demo_run.out
     html_path = tmp_path / "post" / "posterior.html"

@@ -43,16 +43,24 @@ def _numbers(out):
     return {k: doc[k] for k in ("parameters", "variants", "shift_sd", "sd_ratio", "prior_sensitive")}, doc
 
 
-def _close(a, b, rel=1e-6):
-    """Equal JSON trees, floats to ``rel``: a worker runs BLAS on one thread and this process on
-    several, so sums may be taken in another order (measured: means equal to 1e-14, shifts in
-    sds, differences of such means, to 2e-9)."""
+#: Agreement of two shifts of a posterior mean, in its sd. A shift is a difference of two
+#: nearly equal Laplace modes, and the optimizer's stopping rule turns last-bit differences
+#: of the logp (a worker runs BLAS on one thread and this process on several; a logp graph
+#: loaded from PyTensor's numba cache against one compiled afresh) into shifts of that
+#: size: measured 2e-9 between serial and cluster runs, 1.7e-7 for a variant re-run from
+#: the cache. A millionth of an sd is still far below any shift the study reports.
+SHIFT_SD_TOL = 1e-6
+
+
+def _close(a, b, rel=1e-6, key=""):
+    """Equal JSON trees, floats to ``rel`` (means agreed to 1e-14 where measured); ``shift_sd``
+    entries to :data:`SHIFT_SD_TOL` (absolute, in sd)."""
     if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_close(a[k], b[k], rel) for k in a)
+        return a.keys() == b.keys() and all(_close(a[k], b[k], rel, key if key == "shift_sd" else k) for k in a)
     if isinstance(a, list):
-        return len(a) == len(b) and all(_close(x, y, rel) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_close(x, y, rel, key) for x, y in zip(a, b))
     if isinstance(a, float) and isinstance(b, float):
-        return a == pytest.approx(b, rel=rel, abs=1e-9)
+        return a == pytest.approx(b, rel=rel, abs=SHIFT_SD_TOL if key == "shift_sd" else 1e-9)
     return a == b
 
 

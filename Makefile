@@ -30,7 +30,8 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m 'not slow and not long'
 
 # The long tier: posteriors of the built-in campaigns, leave-one-trial-out, Dask studies and
-# calibration runs, the interrupted sampler, the posterior notebook (about 15 min on 2 cores).
+# calibration runs, the interrupted sampler, the PyMC sampler's progress, the posterior notebook
+# (measured: 19 min on 2 cores with warm caches).
 test-long: $(STAMP)
 	$(BIN)/python -m pytest -q -m long --durations=25
 

@@ -393,6 +393,14 @@ def _stored_values(out_dir: Path, tasks) -> dict[str, Any]:
     return {k: r for k, r in stored_results(out_dir, tasks).items() if r.status == DONE}
 
 
+def _run_record(run, t_start: float) -> dict:
+    """The ``run`` entry of a study document: :meth:`~bayesaero.parallel.RunSummary.summary`, with the
+    study's wall time since ``t_start`` (start fits included) and ``reused`` (finished before)."""
+    import time
+
+    return run.summary() | {"wall_s": time.perf_counter() - t_start, "reused": run.n_reused}
+
+
 def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.PathLike, out_dir: str | os.PathLike, *,
                     cores: int | None = None, command: str | None = None, plots: bool = True,
                     progress=None, scheduler: str = "local", workers: int | None = None) -> dict:
@@ -483,8 +491,7 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
     timing = {k: r.wall_s for k, r in run.results.items() if r.status == "done"}
     summary = compare(results, sw.baseline) | {
         "method": sw.method, "wall_time_s": timing, "failed": failed,
-        "run": {"scheduler": run.scheduler, "n_workers": run.n_workers, "wall_s": time.perf_counter() - t_start,
-                "reused": run.n_reused},
+        "run": _run_record(run, t_start),
         "provenance": prov}
     write_json(out / "sensitivity.json", summary)
     if plots:
@@ -604,8 +611,7 @@ def run_leave_one_out(campaign: Campaign | str | os.PathLike, out_dir: str | os.
         "warnings": [f"fold {k}: the posterior did not converge (R-hat, ESS or divergences)"
                      for k, v in values.items() if v["estimates"].get("converged") is False],
         "wall_time_s": {k: r.wall_s for k, r in run.results.items() if r.status == "done"},
-        "run": {"scheduler": run.scheduler, "n_workers": run.n_workers, "wall_s": time.perf_counter() - t_start,
-                "reused": run.n_reused},
+        "run": _run_record(run, t_start),
         "provenance": prov,
     }
     doc = json.loads(json.dumps(doc, default=float))

@@ -100,7 +100,7 @@ from ..errors import IntegrationError
 from ..problem import LaunchDirection, TrialData, initial_state_estimates
 from .draws import noise_scales
 from .model import CampaignModel
-from .predictive import CHANNELS, _draw_indices
+from .predictive import CHANNELS, draw_indices
 from .priors import x0_prior
 
 if TYPE_CHECKING:
@@ -177,18 +177,6 @@ def held_out_noise(campaign_model: CampaignModel, post: xr.Dataset, trial: Trial
     return np.asarray(sr, float), np.asarray(sm, float), "the other trials' noise in each draw"
 
 
-def _residual_rows(td: TrialData, sol, sigma_r: float, sigma_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted residuals (measured - predicted)/sigma and d(prediction)/d(x0)/sigma, missing samples dropped."""
-    ok_r = np.isfinite(td.radar)
-    r = [(td.radar[ok_r] - sol.velocity[ok_r]) / sigma_r]
-    J = [sol.d_velocity[ok_r, :9] / sigma_r]
-    for c in range(3):
-        ok = np.isfinite(td.magnetometer[:, c])
-        r.append((td.magnetometer[ok, c] - sol.magnetometer[ok, c]) / sigma_m)
-        J.append(sol.d_magnetometer[ok, c, :9] / sigma_m)
-    return np.concatenate(r), np.concatenate(J)
-
-
 def condition_x0(window: TrialData, aero, values: np.ndarray, start: np.ndarray, prior, launch: LaunchDirection,
                  sigma_r: float, sigma_m: float, *, max_iter: int = 30) -> tuple[np.ndarray, np.ndarray, bool]:
     """Mode and Gauss-Newton covariance of a trial's x0 given its window samples and fixed weights.
@@ -213,14 +201,15 @@ def condition_x0(window: TrialData, aero, values: np.ndarray, start: np.ndarray,
     """
     solver = RK4(step_s=window.step_s)
     mean, sd = np.asarray(prior.mean, float), np.asarray(prior.sd, float)
+    window = window.with_noise(sigma_r, sigma_m)
+    no_weights = np.zeros((len(aero.parameter_names), 0))  # only x0 is estimated here
+    x0_index = np.arange(len(INITIAL_STATE_NAMES))
 
     def system(x):
         sol = solve(window.case, aero, values, x, solver=solver, sensitivities=True)[window.case.id]
-        r, J = _residual_rows(window, sol, sigma_r, sigma_m)
         rl, Jl = launch.residual_and_jacobian(x)
-        # Residuals here are (prediction - data) so that J is d r / d x0.
-        res = np.concatenate([-r, (x - mean) / sd, rl])
-        jac = np.concatenate([J, np.diag(1.0 / sd), Jl])
+        res = np.concatenate([window.weighted_residual(sol), (x - mean) / sd, rl])
+        jac = np.concatenate([window.weighted_jacobian(sol, no_weights, x0_index), np.diag(1.0 / sd), Jl])
         return res, jac
 
     x = np.asarray(start, float).copy()
@@ -343,7 +332,7 @@ def predict_held_out(campaign_model: CampaignModel, post: xr.Dataset, trial: Tri
     aero = cm.aero
     rng = np.random.default_rng([seed, 0x1001])
     n_chain, n_draw = post.sizes["chain"], post.sizes["draw"]
-    per_chain = _draw_indices(n_chain, n_draw, draws)
+    per_chain = draw_indices(n_chain, n_draw, draws)
     idx = (np.arange(n_chain)[:, None] * n_draw + per_chain[None, :]).ravel()
     values, how = held_out_values(cm, post, trial, idx, rng)
     sig_r, sig_m, noise_source = held_out_noise(cm, post, trial, idx)
@@ -452,31 +441,15 @@ def fold_task(args: Mapping[str, Any]) -> dict:
     (:func:`predict_held_out`). Inside a Dask worker NUTS samples its chains one after
     the other in the worker's process (a daemonic process may not fork).
     """
-    from .laplace import laplace
-    from .model import build_model
-    from .sample import sample
-    from .summary import estimates
+    from .estimate import estimate_posterior
 
     t0 = time.perf_counter()
     campaign, k = args["campaign"], args["held_out"]
     fold = campaign if k is None else campaign_without(campaign, k)
-    opts = dict(args.get("options") or {})
     init = args.get("init")
-    if args["method"] == "nuts":
-        from ..parallel import in_worker
-
-        worker = in_worker()
-        tree = sample(fold, None, draws=args["draws"], tune=args["tune"], chains=args["chains"], seed=args["seed"],
-                      init=init, cores=1 if worker else args.get("cores"), chain_processes=False if worker else None,
-                      prior_draws=10, **opts)
-        import json
-
-        est = json.loads(tree.attrs["_estimates"])
-        cm = build_model(fold, init=init, **opts)
-    else:
-        cm = build_model(fold, init=init, **opts)
-        tree = laplace(cm, draws=args["draws"], seed=args["seed"])
-        est = estimates(cm, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"]}
+    cm, tree, est = estimate_posterior(fold, args["method"], init=init, options=args.get("options"), draws=args["draws"],
+                                       tune=args["tune"], chains=args["chains"], seed=args["seed"],
+                                       cores=args.get("cores"), prior_draws=10)
     post = tree["posterior"].to_dataset()
     doc: dict[str, Any] = {"held_out": k, "trials": list(fold.trials), "method": args["method"],
                            "estimates": {"parameters": est["parameters"], "hierarchy": est.get("hierarchy") or {},

@@ -147,31 +147,29 @@ def pack(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0)
     )
 
 
-def python_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0):
+def python_kernel(packed: tuple):
     """``(values (n, n_a), x0 (n, 9), sigma (n, 4)) -> (ll, g_values, g_x0, g_sigma)`` from Python.
 
-    Calls the once-compiled :func:`_generic_kernel` with this campaign's packed data: no
-    compilation per campaign.
+    Calls the once-compiled :func:`_generic_kernel` with a campaign's packed data
+    (:func:`pack`): no compilation per campaign.
     """
     generic = _generic_kernel()
-    data = pack(trials, aero, nu=nu)
 
     def kernel(values, x0, sigma):
-        return generic(values, x0, sigma, *data)
+        return generic(values, x0, sigma, *packed)
 
     return kernel
 
 
-def make_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0):
+def make_kernel(packed: tuple):
     """Compile-able kernel ``(values (n, n_a), x0 (n, 9), sigma (n, 4)) -> (ll, g_values, g_x0, g_sigma)``.
 
     For pytensor's numba backend (nutpie), which calls a jitted function of the three
-    inputs: a closure over the packed data (numba freezes them as constants) that calls
-    the once-compiled :func:`_generic_kernel`.
+    inputs: a closure over a campaign's packed data (:func:`pack`; numba freezes them as
+    constants) that calls the once-compiled :func:`_generic_kernel`.
     """
     generic = _generic_kernel()
-    (active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym, min_speed, max_angle,
-     nu_) = pack(trials, aero, nu=nu)
+    active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym, min_speed, max_angle, nu_ = packed
 
     @numba.njit(cache=False)
     def kernel(values, x0, sigma):
@@ -183,6 +181,22 @@ def make_kernel(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float
                        ym.copy(), min_speed, max_angle, nu_)
 
     return kernel
+
+
+def data_key(packed: tuple, parameter_names: Sequence[str]) -> str:
+    """Hash of a campaign's packed kernel data (every array and scalar) and its weight names.
+
+    Equal keys mean interchangeable Ops: the same samples, time stamps, constants, fields,
+    calibration, steps, ``mach_ref``/``alpha_bar`` of the tables and likelihood.
+    """
+    h = hashlib.sha256(repr(tuple(parameter_names)).encode())
+    for item in packed:
+        if isinstance(item, np.ndarray):
+            h.update(repr((item.dtype.str, item.shape)).encode())
+            h.update(item.tobytes())
+        else:
+            h.update(repr(item).encode())
+    return h.hexdigest()
 
 
 class CampaignLogLik(Op):
@@ -215,14 +229,10 @@ class CampaignLogLik(Op):
         self.nu = float(nu)
         self.n_trials = len(self.trials)
         self.n_a = len(aero.parameter_names)
+        #: The kernel's data arguments (:func:`pack`), packed once for both kernels and the key.
+        self.packed = pack(self.trials, aero, nu=self.nu)
         # The key identifies the data and settings: equal keys mean interchangeable Ops.
-        hsh = hashlib.sha256(repr((aero.parameter_names, self.nu)).encode())
-        for t in self.trials:
-            for arr in (t.case.radar_time, t.radar, t.case.magnetometer_time, t.magnetometer,
-                        t.case.constants.vector(), t.case.earth_field, t.case.calibration_matrix):
-                hsh.update(np.ascontiguousarray(arr, float).tobytes())
-            hsh.update(repr((t.case.id, t.case.t0, t.step_s)).encode())
-        self.key = hsh.hexdigest()[:20]
+        self.key = data_key(self.packed, aero.parameter_names)
         self._kernel = None
         self._numba_kernel = None
 
@@ -230,14 +240,14 @@ class CampaignLogLik(Op):
     def kernel(self):
         """The kernel, called from Python (:func:`python_kernel`; built on first use)."""
         if self._kernel is None:
-            self._kernel = python_kernel(self.trials, self.aero, nu=self.nu)
+            self._kernel = python_kernel(self.packed)
         return self._kernel
 
     @property
     def numba_kernel(self):
         """The jitted kernel of pytensor's numba backend (:func:`make_kernel`; built on first use)."""
         if self._numba_kernel is None:
-            self._numba_kernel = make_kernel(self.trials, self.aero, nu=self.nu)
+            self._numba_kernel = make_kernel(self.packed)
         return self._numba_kernel
 
     def make_node(self, values, x0, sigma) -> Apply:
@@ -280,25 +290,19 @@ class CampaignLogLik(Op):
         return [[True] * 4 for _ in range(3)]
 
 
-def numba_cache_key(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0) -> str:
-    """Key of the compiled kernel of these trials in PyTensor's on-disk numba cache.
+def numba_cache_key(op: CampaignLogLik) -> str:
+    """Key of the Op's compiled kernel in PyTensor's on-disk numba cache.
 
-    It hashes everything the jitted closure freezes (every packed array and scalar, so a
-    table with another ``mach_ref`` or another calibration offset is another key) and the
-    code that the machine code was built from: this module and the engine's generated
-    integrator (:func:`~bayesaero.engine.codegen.kernels`, named by its source digest).
-    A new process, a chain or a worker that builds the same model then loads the compiled
+    The Op's data key (:func:`data_key`: everything the jitted closure freezes) and the
+    code the machine code was built from: this module and the engine's generated
+    integrator (:func:`~bayesaero.engine.codegen.kernels`, named by its source digest). A
+    new process, a chain or a worker that builds the same model then loads the compiled
     log-likelihood instead of compiling it again (about 10-25 s per model, measured).
     """
     h = hashlib.sha256(b"CampaignLogLik")
     h.update(Path(__file__).read_bytes())
     h.update(codegen.kernels().__name__.encode())
-    for item in pack(trials, aero, nu=nu):
-        if isinstance(item, np.ndarray):
-            h.update(repr((item.dtype.str, item.shape)).encode())
-            h.update(item.tobytes())
-        else:
-            h.update(repr(item).encode())
+    h.update(op.key.encode())
     return h.hexdigest()
 
 
@@ -309,4 +313,4 @@ def _numba_funcify_campaign_loglik(op, node=None, **kwargs):
     With its cache key (:func:`numba_cache_key`) the whole logp graph that holds the Op can
     be cached by PyTensor; without one no graph containing it would be.
     """
-    return op.numba_kernel, numba_cache_key(op.trials, op.aero, nu=op.nu)
+    return op.numba_kernel, numba_cache_key(op)

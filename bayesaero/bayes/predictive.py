@@ -28,7 +28,7 @@ from .model import CampaignModel
 CHANNELS = ("V", "hx", "hy", "hz")
 
 
-def _draw_indices(n_chain: int, n_draw: int, n_total: int) -> np.ndarray:
+def draw_indices(n_chain: int, n_draw: int, n_total: int) -> np.ndarray:
     """Evenly thinned draw indices, ``n_total`` over all chains (at least one per chain)."""
     per_chain = max(1, min(n_draw, int(np.ceil(n_total / max(n_chain, 1)))))
     return np.unique(np.linspace(0, n_draw - 1, per_chain).round().astype(int))
@@ -59,7 +59,7 @@ def posterior_predictive(campaign_model: CampaignModel, post: xr.Dataset, *, dra
     vals = per_trial_values(cm, post)
     x0 = post["x0"].values
     n_chain, n_draw = x0.shape[:2]
-    idx = _draw_indices(n_chain, n_draw, draws)
+    idx = draw_indices(n_chain, n_draw, draws)
     sr, sm = noise_scales(cm, post)
     rng = np.random.default_rng(seed)
     data = {}

@@ -272,26 +272,13 @@ def variant_task(args: Mapping[str, Any]) -> dict:
     Returns the variant's ``estimates.json`` document. Inside a Dask worker (a daemonic
     process, which may not fork) NUTS samples its chains one after the other.
     """
-    import json
+    from .estimate import estimate_posterior
 
-    from ..parallel import in_worker
-    from .laplace import laplace
-    from .model import build_model
-    from .sample import sample
-    from .summary import estimates
-
-    campaign, opts, init = args["campaign"], dict(args["options"]), args.get("init")
-    if args["method"] == "nuts":
-        worker = in_worker()
-        tree = sample(campaign, args["out_dir"], draws=args["draws"], tune=args["tune"], chains=args["chains"],
-                      seed=args["seed"], init=init, cores=1 if worker else args.get("cores"),
-                      chain_processes=False if worker else None, provenance=args.get("provenance"), **opts)
-        return json.loads(tree.attrs["_estimates"])
-    campaign_model = build_model(campaign, init=init, **opts)
-    tree = laplace(campaign_model, draws=args["draws"], seed=args["seed"])
-    return estimates(campaign_model, tree) | {"method": "laplace", "map_logp": tree.attrs["map_logp"],
-                                              "optimizer": tree.attrs["optimizer"],
-                                              "provenance": dict(args.get("provenance") or {})}
+    _, _, est = estimate_posterior(args["campaign"], args["method"], init=args.get("init"), options=args["options"],
+                                   draws=args["draws"], tune=args["tune"], chains=args["chains"], seed=args["seed"],
+                                   cores=args.get("cores"), out_dir=args["out_dir"],
+                                   provenance=args.get("provenance"))
+    return est
 
 
 __all__ = ["Sweep", "Variant", "compare", "load_sweep", "model_options", "variant_task"]

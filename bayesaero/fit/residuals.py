@@ -294,10 +294,7 @@ class OutputError:
                 self.failures.append(failure)
                 return self._failed(failure, sensitivities)
             sols[tid] = s
-            mask = d.magnetometer_mask
-            r_v = (d.radar - s.velocity) / d.sigma_radar
-            r_m = ((d.magnetometer - s.magnetometer) / d.sigma_magnetometer)[mask]
-            res += [r_v, r_m]
+            res.append(d.weighted_residual(s))
             if sensitivities:
                 # [aerodynamic parameters (through A) | this trial's free x0]
                 rows.append((d.weighted_jacobian(s, self.layout.A, self.layout.x0_index[tid]), self.layout.offsets[tid]))

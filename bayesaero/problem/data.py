@@ -102,6 +102,16 @@ class TrialData:
         """``(sigma_radar, sigma_magnetometer)``."""
         return self.sigma_radar, self.sigma_magnetometer
 
+    def weighted_residual(self, solution: Any) -> np.ndarray:
+        """This trial's residuals in sigma units, ``(data - model) / sigma``.
+
+        Rows: the radar samples, then the present magnetometer channel samples (the rows
+        of :meth:`weighted_jacobian`). ``solution`` is the engine's solution of this trial.
+        """
+        r_v = (self.radar - solution.velocity) / self.sigma_radar
+        r_m = ((self.magnetometer - solution.magnetometer) / self.sigma_magnetometer)[self.magnetometer_mask]
+        return np.concatenate([r_v, r_m])
+
     def weighted_jacobian(self, solution: Any, A: np.ndarray, x0_index: np.ndarray) -> np.ndarray:
         """Jacobian of this trial's residuals in sigma units, ``(data - model) / sigma``.
 

@@ -12,8 +12,10 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "python3.12 (or newer) not found: install it or run 'make PYTHON=/path/to/python3.12'"; exit 1; }
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --no-compile --upgrade pip
+	# --no-compile: byte-compiling every installed module (all of sympy, scipy, pandas...) took
+	# 85 of the 126 s of this install (measured); Python compiles what is imported, once.
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[test]'
 	@touch $(STAMP)
 
 demo: $(STAMP)

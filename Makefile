@@ -25,7 +25,7 @@ demo: $(STAMP)
 # The tests marked long (statistical checks on long posteriors and studies) run in test-long.
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -q -m 'not long' -n 2 --dist loadgroup --durations=25
+	$(BIN)/python -m pytest -q -m 'not long' -n 2 --dist loadgroup --no-loadscope-reorder --durations=25
 
 # Unit and reference tests only (not the end-to-end runs marked slow, nor the long ones).
 test-fast: $(STAMP)

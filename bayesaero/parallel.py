@@ -328,10 +328,18 @@ def warm_engine_cache() -> float:
     return time.perf_counter() - t
 
 
-def _locked_warm(cache: Path) -> None:
-    """:func:`warm_engine_cache` under an exclusive lock on the cache folder."""
+def locked_warm_engine_cache(cache: Path | None = None) -> None:
+    """:func:`warm_engine_cache` under an exclusive lock on the cache folder.
+
+    Processes that call it at the same time compile one after the other: the first builds
+    the cache, the others wait for it and then only load it.
+    """
     import fcntl
 
+    if cache is None:
+        from .engine.codegen import cache_dir
+
+        cache = cache_dir()
     cache.mkdir(parents=True, exist_ok=True)
     with open(cache / ".warm.lock", "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
@@ -382,9 +390,7 @@ class WorkerSetup(WorkerPlugin):
         if self.bayesaero_cache:
             os.environ["BAYESAERO_CACHE"] = self.bayesaero_cache
         if self.warm:
-            from .engine.codegen import cache_dir
-
-            _locked_warm(cache_dir())
+            locked_warm_engine_cache()
 
 
 
@@ -568,4 +574,4 @@ def fingerprint(*parts: Any) -> str:
 
 
 __all__ = ["DONE", "FAILED", "RunSummary", "Task", "TaskResult", "WorkerSetup", "check_scheduler", "fingerprint",
-           "in_worker", "jsonable", "result_path", "run_many", "warm_engine_cache"]
+           "in_worker", "jsonable", "locked_warm_engine_cache", "result_path", "run_many", "warm_engine_cache"]

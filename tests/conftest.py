@@ -2,14 +2,18 @@
 each built once per session (campaign arrays are read-only, so sharing them is safe), and
 engine cases. Compiled kernels are cached on disk (``BAYESAERO_CACHE``).
 
-Under pytest-xdist (``make test`` runs two workers): the engine's numba cache is built by
-the controller before the workers start (two processes writing the same cache entries can
-crash, as with Dask workers: :func:`bayesaero.parallel.warm_engine_cache`), and every test
+Under pytest-xdist (``make test`` runs two workers): the engine's numba cache is built once,
+by a process the controller starts, and the workers wait for it before their first test (two
+processes writing the same cache entries can crash, as with Dask workers:
+:func:`bayesaero.parallel.locked_warm_engine_cache`), and every test
 module is one scheduling group, so a module-scoped fixture (a posterior, a fit) is computed
 once; the modules that read the demo's output share one group with the demo.
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -49,19 +53,45 @@ def space_probe_fit(space_probe_campaign, tmp_path_factory):
     return doc
 
 
+#: The controller's cache-building process.
+WARMING = pytest.StashKey[subprocess.Popen]()
+
 #: Modules that read the ``demo_run`` fixture (tests/end_to_end/conftest.py): one xdist group.
 DEMO_READERS = {"test_demo.py", "test_report_sources.py", "test_report_browser.py"}
 
 
 def pytest_configure(config):
     if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
-        from bayesaero.parallel import warm_engine_cache
+        # The controller builds the engine's numba cache in a process of its own while the
+        # workers start and collect (about 15 s of the 30 s compile overlap); each worker
+        # waits on the same lock before its first test (pytest_collection_finish).
+        config.stash[WARMING] = subprocess.Popen(
+            [sys.executable, "-c", "from bayesaero.parallel import locked_warm_engine_cache as w; w()"])
 
-        warm_engine_cache()
+
+def pytest_collection_finish(session):
+    if hasattr(session.config, "workerinput"):
+        from bayesaero.parallel import locked_warm_engine_cache
+
+        locked_warm_engine_cache()
 
 
-#: Modules with the longest set-up, started first so that no worker is left with one at the end.
-FIRST = ("demo", "test_bayes_sample.py", "test_bayes_progress.py", "test_fit_campaign.py")
+def pytest_unconfigure(config):
+    warming = config.stash.get(WARMING, None)
+    if warming is not None and warming.wait() != 0:
+        raise RuntimeError(f"building the engine's numba cache failed (exit {warming.returncode})")
+
+
+#: The order the groups are handed out in (``make test`` passes ``--no-loadscope-reorder``:
+#: xdist's default hands out the groups with the most tests first, which left the demo, a
+#: group of few tests and the longest set-up, to the end). The first worker takes the demo
+#: and its readers; the other takes the rest in this order: first least-squares and engine
+#: work, while the demo's posterior fills PyTensor's numba cache (cold, about 90 s of
+#: compiling), then the posteriors, which load what the demo compiled instead of compiling
+#: it a second time at the same moment (measured: 133 s and 80 s for the two modules below
+#: when they started with the demo).
+FIRST = ("demo", "test_fit_campaign.py", "test_fit_messy_data.py", "test_engine_vs_dop853.py", "test_parallel.py",
+         "test_bayes_sample.py", "test_bayes_progress.py", "test_bayes_op.py")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -18,6 +18,7 @@ from bayesaero.bayes import build_model
 from bayesaero.bayes.summary import truth_coverage
 from bayesaero.engine import RK4, loglik
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
+from bayesaero.tomlfile import write_text_atomic
 
 
 def _best(f, n: int = 20) -> float:
@@ -181,7 +182,7 @@ def main() -> None:
         res["space_probe"] = analyse_space_probe(sp, sp_dir)
     old = json.loads(Path(args.out).read_text()) if Path(args.out).is_file() else {}
     old.update(res)
-    Path(args.out).write_text(json.dumps(old, indent=2))
+    write_text_atomic(args.out, json.dumps(old, indent=2))
     print(json.dumps({k: v for k, v in res.items() if k != "full_estimates"}, indent=2))
 
 

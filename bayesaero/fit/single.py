@@ -48,7 +48,7 @@ import numpy as np
 from ..aero import AeroDescription, CoefficientTable
 from ..campaign import Campaign
 from ..engine import RK4, TrialSolution
-from ..errors import InputError, IntegrationError, Problem
+from ..errors import InputError, Problem
 from ..names import INITIAL_STATE_NAMES
 from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, TrialData, trial_data, x0_parameter
 from ..stability import cma_at_cg
@@ -264,17 +264,7 @@ class SingleFit:
         envelope = dict(campaign.vehicle.envelopes) if self.envelope else {}
         self.results_: dict[str, TrialFit] = {}
         for tid, trial in campaign.trials.items():
-            try:
-                result = self._fit_trial(trial, campaign.vehicle, coefs, envelope)
-            except IntegrationError as exc:
-                # The moments of the automatic first guess (yaw modes + linear theory) can
-                # start stage 2 where the flight tumbles; the vehicle's nominal moments are
-                # the other start (an error again is raised: neither start flies).
-                result = self._fit_trial(trial, campaign.vehicle, coefs, envelope, nominal_moments=True)
-                result.notes.append(f"the fit from the automatic first guess could not be integrated ({exc}); "
-                                    "restarted from the nominal moments")
-                self.results_[tid] = result
-                continue
+            result = self._fit_trial(trial, campaign.vehicle, coefs, envelope)
             chi2 = result.uncertainty.reduced_chi2
             known = not (result.data.radar_noise_estimated or result.data.magnetometer_noise_estimated)
             if known and self.restart_chi2 is not None and chi2 > self.restart_chi2:

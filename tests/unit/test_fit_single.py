@@ -134,29 +134,3 @@ def test_bad_inputs_give_clear_errors(fits, kwargs, match):
     with pytest.raises(InputError, match=match) as err:
         SingleFit(**kwargs).fit(one)
     assert all(p.rule for p in err.value.problems)
-
-
-def test_a_first_guess_that_tumbles_restarts_from_the_nominal_moments(basic_finner_plan, monkeypatch):
-    """A prior-drawn truth of the calibration (replicate 4 of the built-in Basic Finner,
-    2026-12-18) made the automatic first guess's moments start stage 2 where case2 tumbled,
-    and the IntegrationError ended the whole multiple fit. The trial is fitted again from
-    the vehicle's nominal moments, with a note; here the first start is made to fail."""
-    from bayesaero.errors import IntegrationError
-
-    plan = dataclasses.replace(basic_finner_plan, trials=basic_finner_plan.trials[:1])
-    camp = short_campaign(plan, seed=2)
-    real = SingleFit._fit_trial
-    starts = []
-
-    def first_start_tumbles(self, trial, vehicle, coefs, envelope, nominal_moments=False):
-        starts.append(nominal_moments)
-        if not nominal_moments:
-            raise IntegrationError(trial.id, 0.05, "total angle of attack exceeded 90 deg (the model tumbles)")
-        return real(self, trial, vehicle, coefs, envelope, nominal_moments=nominal_moments)
-
-    monkeypatch.setattr(SingleFit, "_fit_trial", first_start_tumbles)
-    fit = SingleFit().fit(camp)
-    (result,) = fit.results_.values()
-    assert starts == [False, True]
-    assert result.converged
-    assert any("could not be integrated" in n and "nominal moments" in n for n in result.notes)

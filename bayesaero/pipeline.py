@@ -273,9 +273,7 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
     campaign, report = prepare_campaign(campaign, clean=clean)
     start_note = None
     if init is None:
-        init = _start_fit(campaign, out, model_kwargs.get("free"), command)
-        if init is None:
-            start_note = "the least-squares fit did not converge: sampling started from the nominal weights"
+        init, start_note = _start_fit(campaign, out, model_kwargs.get("free"), command)
     tree = sample(campaign, out, draws=draws, tune=tune, chains=chains, seed=seed, sampler=sampler, init=init,
                   cores=cores, predictive=predictive, provenance=prov, progress=progress,
                   progress_every_s=progress_every_s, **model_kwargs)
@@ -318,18 +316,25 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
 
 
 # ------------------------------------------------------------------ prior-sensitivity job
-def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder: str = "fit") -> Path | None:
+def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder: str = "fit"
+               ) -> tuple[Path | None, str | None]:
     """The multiple fit that starts and scales a posterior, run once into ``out/folder`` (kept).
 
-    Returns its ``estimates.json``, or None when the fit did not converge.
+    Returns its ``estimates.json``, or None and the reason
+    (:func:`bayesaero.fit.results.posterior_start`) when it cannot start the posterior.
     """
     import json
 
+    from .fit.results import posterior_start
+
     path = out / folder / "estimates.json"
-    if not path.is_file():
-        run_fit(campaign, "multiple", out / folder, list(free) if free is not None and free != "all" else None,
-                plots=False, command=command)
-    return path if json.loads(path.read_text()).get("converged") else None
+    if path.is_file():
+        doc, note = posterior_start(lambda: json.loads(path.read_text()))
+    else:
+        doc, note = posterior_start(lambda: run_fit(
+            campaign, "multiple", out / folder, list(free) if free is not None and free != "all" else None,
+            plots=False, command=command))
+    return (path if doc is not None else None), note
 
 
 def run_design_job(campaign: Campaign | str | os.PathLike, candidates: str | os.PathLike, out_dir: str | os.PathLike,
@@ -382,7 +387,7 @@ def _start_document(campaign: Campaign, out: Path, free, command: str | None, fo
     """:func:`_start_fit`'s ``estimates.json`` as a document (workers need no shared files), or None."""
     import json
 
-    path = _start_fit(campaign, out, free, command, folder)
+    path, _ = _start_fit(campaign, out, free, command, folder)
     return None if path is None else json.loads(path.read_text())
 
 

@@ -9,8 +9,9 @@
    its data faults handled (:func:`bayesaero.campaign.faults.prepare_campaign`, as
    ``bayesaero fit`` and ``bayesaero sample`` do);
 2. the multiple fit of the model's free weights (:func:`bayesaero.fit.fit_campaign`)
-   starts the posterior; a fit that did not converge is not used (the posterior then
-   starts from the nominal weights, as ``bayesaero sample`` does);
+   starts the posterior; a fit that did not converge, or whose start could not be
+   integrated, is not used (the posterior then starts from the nominal weights, as
+   ``bayesaero sample`` does: :func:`bayesaero.fit.results.posterior_start`);
 3. the Laplace approximation (:func:`bayesaero.bayes.laplace.laplace`) or NUTS
    (:func:`bayesaero.bayes.sample.sample`, chains one after the other in this process:
    a Dask worker is daemonic and may not fork chains).
@@ -146,6 +147,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
     from ..campaign import load_campaign, write_campaign
     from ..campaign.faults import prepare_campaign
     from ..fit import fit_campaign
+    from ..fit.results import posterior_start
 
     if spec.method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {spec.method!r}")
@@ -162,9 +164,14 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
         campaign = _told_noise(load_campaign(folder), spec.noise_scale)
         prepared, report = prepare_campaign(campaign)
         t = time.perf_counter()
-        _, fit_doc, _ = fit_campaign(prepared, "multiple", Path(tmp) / "fit", list(spec.prior.free))
+        fit_doc: dict[str, Any] = {}
+
+        def fit() -> dict[str, Any]:
+            fit_doc.update(fit_campaign(prepared, "multiple", Path(tmp) / "fit", list(spec.prior.free))[1])
+            return fit_doc
+
+        init, start_note = posterior_start(fit)
         timing["fit"] = time.perf_counter() - t
-        init = fit_doc if fit_doc.get("converged") else None
         ids = tuple(prepared.trials)
         model_kw = dict(free=list(spec.prior.free), x0_priors=spec.prior.state_priors(ids), noise=spec.noise,
                         priors=spec.prior.full_aero_prior if spec.prior.full_aero_prior is not None else "auto")
@@ -218,7 +225,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
                             for i, t in enumerate(plan_ids)}},
         "rejected_truths": rejected,
         "fit": {"converged": bool(fit_doc.get("converged")), "iterations": fit_doc.get("iterations")},
-        "start": "least-squares fit" if init is not None else "nominal weights (the fit did not converge)",
+        "start": "least-squares fit" if init is not None else f"nominal weights ({start_note})",
         "data_notes": report.notes(),
         "method": spec.method, "thin": thin, "sampler": sampler, "quantities": quantities, "timing_s": timing,
     }

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..campaign import Campaign, load_campaign
-from ..errors import InputError, Problem
+from ..errors import InputError, IntegrationError, Problem
 from ..names import INITIAL_STATE_NAMES
 from ..problem import x0_parameter
 from ..problem.estimates import ESTIMATES_FILE, SCHEMA, clean_json, write_estimates
@@ -212,4 +212,32 @@ def fit_campaign(campaign_path_or_campaign: str | os.PathLike | Campaign, strate
     return fit, doc, solutions
 
 
-__all__ = ["STRATEGIES", "fit_campaign", "multiple_document", "single_document"]
+def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> tuple[Mapping[str, Any] | None, str | None]:
+    """Run the multiple fit that starts (and scales) a posterior; its estimates, or None and why.
+
+    The fit is only a start: a fit that did not converge, or whose start could not be
+    integrated (a trial that tumbles from the automatic first guess), leaves the posterior
+    to start from the vehicle's nominal weights, as ``bayesaero sample`` and calibration
+    replicates both do.
+
+    Parameters
+    ----------
+    fit : callable
+        Runs the fit and returns its ``estimates.json`` document.
+
+    Returns
+    -------
+    estimates, note
+        The document and None, or None and the note that says why sampling starts from
+        the nominal weights.
+    """
+    try:
+        doc = fit()
+    except IntegrationError as exc:
+        return None, f"the least-squares fit could not be integrated ({exc}): sampling started from the nominal weights"
+    if not doc.get("converged"):
+        return None, "the least-squares fit did not converge: sampling started from the nominal weights"
+    return doc, None
+
+
+__all__ = ["STRATEGIES", "fit_campaign", "multiple_document", "posterior_start", "single_document"]

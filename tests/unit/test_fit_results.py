@@ -69,3 +69,38 @@ def test_predict_reads_the_initial_states(tmp_path, basic_finner_plan):
     path = write_estimates(tmp_path / "estimates.json", doc)
     states = load_states(path, SimpleNamespace(trials={"case1": None}))
     assert states["case1"].shape == (9,) and np.all(states["case1"] == 1.0)
+
+
+def test_a_fit_that_cannot_start_the_posterior_says_why():
+    """The multiple fit only starts a posterior: converged, its estimates; not converged or
+    not integrable (a trial tumbling from the automatic first guess, as on calibration
+    replicates of the built-in Basic Finner), the nominal weights and the reason."""
+    from bayesaero.errors import IntegrationError
+    from bayesaero.fit.results import posterior_start
+
+    doc, note = posterior_start(lambda: {"converged": True, "parameters": {}})
+    assert doc == {"converged": True, "parameters": {}} and note is None
+    doc, note = posterior_start(lambda: {"converged": False})
+    assert doc is None and "did not converge" in note and "nominal weights" in note
+
+    def tumbles():
+        raise IntegrationError("case4", 0.327, "total angle of attack exceeded 90 deg (the model tumbles)")
+
+    doc, note = posterior_start(tumbles)
+    assert doc is None and "could not be integrated" in note and "case4" in note and "nominal weights" in note
+
+
+def test_sample_job_starts_from_the_nominal_weights_when_the_fit_tumbles(tmp_path, basic_finner_campaign, monkeypatch):
+    """``bayesaero sample``'s start (pipeline._start_fit): a fit that raises IntegrationError
+    no longer ends the job; nothing is kept in ``fit/`` and the note names the trial."""
+    import bayesaero.pipeline as pipeline
+    from bayesaero.errors import IntegrationError
+
+    def tumbling_fit(*args, **kwargs):
+        raise IntegrationError("case2", 0.038, "sideslip beta reached the 85 deg limit (beta -> 90 deg singularity)")
+
+    monkeypatch.setattr(pipeline, "run_fit", tumbling_fit)
+    path, note = pipeline._start_fit(basic_finner_campaign, tmp_path, None, None)
+    assert path is None
+    assert "case2" in note and "sampling started from the nominal weights" in note
+    assert not (tmp_path / "fit" / "estimates.json").exists()

@@ -117,8 +117,9 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     H = 0.5 * (H + H.T)
     w, V = np.linalg.eigh(-H)
     if w.min() <= 1e-12 * max(w.max(), 0.0):  # flat (unidentified) or saddle directions
-        raise LaplaceError(f"the Hessian at the mode is not negative definite (smallest curvature {w.min():.3g}): "
-                           "the posterior is not Gaussian there; use NUTS")
+        raise LaplaceError(f"the Hessian at the mode is not negative definite (smallest curvature {w.min():.3g}; "
+                           f"optimizer: {res.message}, {res.nit} iterations, largest |gradient| "
+                           f"{np.max(np.abs(res.jac)):.3g}): the posterior is not Gaussian there; use NUTS")
     rng = np.random.default_rng(seed)
     samples = x[None, :] + ((V / np.sqrt(w)) @ rng.standard_normal((n, draws))).T
     names = [v.name for v in pymc_model.value_vars]

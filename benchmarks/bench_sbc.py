@@ -3,7 +3,7 @@
 
 Usage::
 
-    python benchmarks/bench_sbc.py [--laplace N] [--nuts N] [--workers 2] [--out benchmarks/sbc.json]
+    python benchmarks/bench_sbc.py [--laplace N] [--nuts N] [--serial K] [--workers 2] [--out benchmarks/sbc.json]
                                    [--work DIR] [--noise-only]
 
 1. **Laplace, built-in Basic Finner** (5 trials, 0.3 s, the fit's 14 weights): ``N``
@@ -12,9 +12,10 @@ Usage::
    with their binomial bands, the quantities whose rank ECDF leaves its 99 % band, the
    failures with their reasons, and the wall time per replicate.
 2. **NUTS, reduced campaign** (case1, case2, case5 cut to 0.15 s, chains 2 x 100 after 100):
-   ``N`` replicates (issue 13 asks at least 100) with ``--workers`` processes, then the
-   same replicates with ``--scheduler none`` into a second folder: the two wall times,
-   their ratio, and whether the replicate documents are equal.
+   ``N`` replicates (issue 13 asks at least 100) with ``--workers`` processes, and the
+   first ``--serial K`` of them (default all) with ``--scheduler none`` into a second
+   folder: the wall times of the same K replicates both ways, their ratio, and whether
+   the replicate documents are equal.
 
 Result folders (``--work``, default a temporary folder) are resumable: run again with the
 same options to finish an interrupted benchmark. ``benchmarks/sbc.json`` is written
@@ -61,6 +62,8 @@ def main(argv=None) -> int:
     ap.add_argument("--laplace", type=int, default=400, help="Laplace replicates (0: skip)")
     ap.add_argument("--nuts", type=int, default=100, help="NUTS replicates (0: skip)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--serial", type=int, default=None,
+                    help="NUTS: time the first K replicates on the cluster and with --scheduler none (default: all)")
     ap.add_argument("--noise-only", action="store_true", help="keep the plans' truths (new noise only)")
     ap.add_argument("--prior-scale", type=float, default=1.0)
     ap.add_argument("--work", type=Path, default=None, help="result folders (default: a temporary folder)")
@@ -81,13 +84,22 @@ def main(argv=None) -> int:
         trials = tuple(dataclasses.replace(tp, duration_s=0.15) for tp in plan.trials
                        if tp.id in ("case1", "case2", "case5"))
         reduced = dataclasses.replace(plan, name="basic-finner-reduced", trials=trials)
-        opts = dict(replicates=args.nuts, method="nuts", draws=100, tune=100, chains=2, **common)
+        k = args.nuts if args.serial is None else max(1, min(args.serial, args.nuts))
+        opts = dict(method="nuts", draws=100, tune=100, chains=2, **common)
+        # The speed-up is timed on the same first k replicates both ways; the cluster run then
+        # resumes to all of them (the k finished ones are reused, not run again).
         t = time.perf_counter()
-        dask_doc = run_calibration(reduced, work / "nuts-dask", scheduler="local", workers=args.workers, **opts)
+        dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=k, scheduler="local", workers=args.workers,
+                                   **opts)
         t_dask = time.perf_counter() - t
         t = time.perf_counter()
-        serial_doc = run_calibration(reduced, work / "nuts-serial", scheduler="none", **opts)
+        serial_doc = run_calibration(reduced, work / "nuts-serial", replicates=k, scheduler="none", **opts)
         t_serial = time.perf_counter() - t
+        if k < args.nuts:
+            t = time.perf_counter()
+            dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=args.nuts, scheduler="local",
+                                       workers=args.workers, **opts)
+            t_rest = time.perf_counter() - t
         same = []
         for p in sorted((work / "nuts-dask" / "replicates").glob("rep-*.json")):
             a = json.loads(p.read_text())
@@ -95,7 +107,8 @@ def main(argv=None) -> int:
             if q.is_file() and a["status"] == "done":
                 b = json.loads(q.read_text())
                 same.append(b["status"] == "done" and equal_results(a["value"], b["value"]))
-        result["nuts_reduced"] = {"dask": _brief(dask_doc, t_dask), "serial": _brief(serial_doc, t_serial),
+        result["nuts_reduced"] = {"dask": _brief(dask_doc, t_dask if k == args.nuts else t_rest),
+                                  "serial": _brief(serial_doc, t_serial), "timed_replicates": k,
                                   "wall_dask_s": t_dask, "wall_serial_s": t_serial,
                                   "speedup": t_serial / t_dask if t_dask > 0 else None,
                                   "replicates_equal": f"{sum(same)} of {len(same)}"}

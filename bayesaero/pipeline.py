@@ -273,7 +273,8 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
     campaign, report = prepare_campaign(campaign, clean=clean)
     start_note = None
     if init is None:
-        init, start_note = _start_fit(campaign, out, model_kwargs.get("free"), command)
+        init, start = _start_fit(campaign, out, model_kwargs.get("free"), command)
+        start_note = start.note
     tree = sample(campaign, out, draws=draws, tune=tune, chains=chains, seed=seed, sampler=sampler, init=init,
                   cores=cores, predictive=predictive, provenance=prov, progress=progress,
                   progress_every_s=progress_every_s, **model_kwargs)
@@ -316,12 +317,11 @@ def run_sample(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLik
 
 
 # ------------------------------------------------------------------ prior-sensitivity job
-def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder: str = "fit"
-               ) -> tuple[Path | None, str | None]:
+def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder: str = "fit"):
     """The multiple fit that starts and scales a posterior, run once into ``out/folder`` (kept).
 
-    Returns its ``estimates.json``, or None and the reason
-    (:func:`bayesaero.fit.results.posterior_start`) when it cannot start the posterior.
+    Returns its ``estimates.json`` (None when it cannot start the posterior) and the
+    :class:`~bayesaero.fit.results.PosteriorStart`, which says why.
     """
     import json
 
@@ -329,12 +329,12 @@ def _start_fit(campaign: Campaign, out: Path, free, command: str | None, folder:
 
     path = out / folder / "estimates.json"
     if path.is_file():
-        doc, note = posterior_start(lambda: json.loads(path.read_text()))
+        start = posterior_start(lambda: json.loads(path.read_text()))
     else:
-        doc, note = posterior_start(lambda: run_fit(
+        start = posterior_start(lambda: run_fit(
             campaign, "multiple", out / folder, list(free) if free is not None and free != "all" else None,
             plots=False, command=command))
-    return (path if doc is not None else None), note
+    return (path if start.estimates is not None else None), start
 
 
 def run_design_job(campaign: Campaign | str | os.PathLike, candidates: str | os.PathLike, out_dir: str | os.PathLike,

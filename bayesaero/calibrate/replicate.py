@@ -164,13 +164,8 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
         campaign = _told_noise(load_campaign(folder), spec.noise_scale)
         prepared, report = prepare_campaign(campaign)
         t = time.perf_counter()
-        fit_doc: dict[str, Any] = {}
-
-        def fit() -> dict[str, Any]:
-            fit_doc.update(fit_campaign(prepared, "multiple", Path(tmp) / "fit", list(spec.prior.free))[1])
-            return fit_doc
-
-        init, start_note = posterior_start(fit)
+        start = posterior_start(lambda: fit_campaign(prepared, "multiple", Path(tmp) / "fit", list(spec.prior.free))[1])
+        init, fit_doc = start.estimates, start.fit
         timing["fit"] = time.perf_counter() - t
         ids = tuple(prepared.trials)
         model_kw = dict(free=list(spec.prior.free), x0_priors=spec.prior.state_priors(ids), noise=spec.noise,
@@ -225,7 +220,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
                             for i, t in enumerate(plan_ids)}},
         "rejected_truths": rejected,
         "fit": {"converged": bool(fit_doc.get("converged")), "iterations": fit_doc.get("iterations")},
-        "start": "least-squares fit" if init is not None else f"nominal weights ({start_note})",
+        "start": "least-squares fit" if init is not None else f"nominal weights ({start.reason})",
         "data_notes": report.notes(),
         "method": spec.method, "thin": thin, "sampler": sampler, "quantities": quantities, "timing_s": timing,
     }

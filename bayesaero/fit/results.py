@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -212,8 +212,33 @@ def fit_campaign(campaign_path_or_campaign: str | os.PathLike | Campaign, strate
     return fit, doc, solutions
 
 
-def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> tuple[Mapping[str, Any] | None, str | None]:
-    """Run the multiple fit that starts (and scales) a posterior; its estimates, or None and why.
+class PosteriorStart(NamedTuple):
+    """What the multiple fit gives the posterior (:func:`posterior_start`).
+
+    Attributes
+    ----------
+    estimates : mapping or None
+        The fit's ``estimates.json`` document when it starts (and scales) the posterior;
+        None when the posterior starts from the vehicle's nominal weights.
+    reason : str or None
+        Why it does not start the posterior.
+    fit : mapping
+        The fit's document whenever the fit ran to its end, converged or not (empty when
+        it raised).
+    """
+
+    estimates: Mapping[str, Any] | None
+    reason: str | None
+    fit: Mapping[str, Any]
+
+    @property
+    def note(self) -> str | None:
+        """The note of a job that samples from the nominal weights, or None."""
+        return None if self.reason is None else f"{self.reason}: sampling started from the nominal weights"
+
+
+def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> PosteriorStart:
+    """Run the multiple fit that starts (and scales) a posterior, and say whether it does.
 
     The fit is only a start: a fit that did not converge, or whose start could not be
     integrated (a trial that tumbles from the automatic first guess), leaves the posterior
@@ -224,20 +249,15 @@ def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> tuple[Mapping[str, 
     ----------
     fit : callable
         Runs the fit and returns its ``estimates.json`` document.
-
-    Returns
-    -------
-    estimates, note
-        The document and None, or None and the note that says why sampling starts from
-        the nominal weights.
     """
     try:
         doc = fit()
     except IntegrationError as exc:
-        return None, f"the least-squares fit could not be integrated ({exc}): sampling started from the nominal weights"
+        return PosteriorStart(None, f"the least-squares fit could not be integrated ({exc})", {})
     if not doc.get("converged"):
-        return None, "the least-squares fit did not converge: sampling started from the nominal weights"
-    return doc, None
+        return PosteriorStart(None, "the least-squares fit did not converge", doc)
+    return PosteriorStart(doc, None, doc)
 
 
-__all__ = ["STRATEGIES", "fit_campaign", "multiple_document", "posterior_start", "single_document"]
+__all__ = ["STRATEGIES", "fit_campaign", "multiple_document", "PosteriorStart", "posterior_start",
+           "single_document"]

@@ -78,15 +78,19 @@ def test_a_fit_that_cannot_start_the_posterior_says_why():
     from bayesaero.errors import IntegrationError
     from bayesaero.fit.results import posterior_start
 
-    doc, note = posterior_start(lambda: {"converged": True, "parameters": {}})
+    start = posterior_start(lambda: {"converged": True, "parameters": {}})
+    doc, note = start.estimates, start.note
     assert doc == {"converged": True, "parameters": {}} and note is None
-    doc, note = posterior_start(lambda: {"converged": False})
+    start = posterior_start(lambda: {"converged": False})
+    doc, note = start.estimates, start.note
+    assert start.fit == {"converged": False}
     assert doc is None and "did not converge" in note and "nominal weights" in note
 
     def tumbles():
         raise IntegrationError("case4", 0.327, "total angle of attack exceeded 90 deg (the model tumbles)")
 
-    doc, note = posterior_start(tumbles)
+    start = posterior_start(tumbles)
+    doc, note = start.estimates, start.note
     assert doc is None and "could not be integrated" in note and "case4" in note and "nominal weights" in note
 
 
@@ -100,7 +104,8 @@ def test_sample_job_starts_from_the_nominal_weights_when_the_fit_tumbles(tmp_pat
         raise IntegrationError("case2", 0.038, "sideslip beta reached the 85 deg limit (beta -> 90 deg singularity)")
 
     monkeypatch.setattr(pipeline, "run_fit", tumbling_fit)
-    path, note = pipeline._start_fit(basic_finner_campaign, tmp_path, None, None)
+    path, start = pipeline._start_fit(basic_finner_campaign, tmp_path, None, None)
+    note = start.note
     assert path is None
     assert "case2" in note and "sampling started from the nominal weights" in note
     assert not (tmp_path / "fit" / "estimates.json").exists()

@@ -574,7 +574,7 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--noise-only", dest="noise_only", action="store_true",
                    help="keep the plan's truth and draw only new noise (coverage at one truth)")
     p.add_argument("--seed", type=seed_int, default=0)
-    p.add_argument("--parameters", type=name_list, help="comma-separated free weights (default: the fit's set)")
+    p.add_argument("--parameters", type=name_list, help="comma-separated free weights (default: the vehicle's [fit] parameters, else its Mach terms)")
     p.add_argument("--prior-scale", dest="prior_scale", type=positive_number, default=1.0,
                    help="aerodynamic prior sds times this, for truths and model alike (default 1: the model of "
                         "`bayesaero sample`)")
@@ -667,8 +667,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("campaign", help="campaign folder")
     p.add_argument("--strategy", choices=["single", "multiple"], default="multiple")
     p.add_argument("--parameters", type=name_list, help="multiple: comma-separated weights (CD0,Cma1,...) or 'determined' "
-                   "(the weights the data determine against their prior; every other one held with its prior sd "
-                   "carried into the bounds, listed under 'held' in estimates.json); single: coefficients (CD,Cma)")
+                   "(the default unless the vehicle file has [fit] parameters: the weights the data determine against "
+                   "their prior; every other one held with its prior sd carried into the bounds, listed under 'held' "
+                   "in estimates.json); single: coefficients (CD,Cma)")
     p.add_argument("--no-clean", dest="clean", action="store_false",
                    help="fit spike and clipped samples as measured (default: blank them; docs/FAULTS.md)")
     p.add_argument("--correct-clock", dest="correct_clock", action="store_true",
@@ -701,8 +702,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "divergences 0.75 %% instead of 0.45 %%)")
     p.add_argument("--likelihood", choices=["normal", "student_t"], default="normal",
                    help="student_t is robust to outliers such as sky-screen spikes")
-    p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (default: the fit's set, "
-                                        "the vehicle's [fit] parameters or its Mach terms)")
+    p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (the default: every weight "
+                                        "of the vehicle's tables, each with its prior)")
     p.set_defaults(func=cmd_sample)
 
     p = sub.add_parser("sensitivity", help="prior sensitivity (sweep variants) or leave-one-trial-out",
@@ -732,8 +733,8 @@ def build_parser() -> argparse.ArgumentParser:
     loo.add_argument("--condition-fraction", dest="condition_fraction", type=float, default=None, metavar="F",
                      help="share of each held-out trial's free flight whose samples fix its initial state (default 1: "
                           "all, every sample scored; below 1 only the rest is scored, a forecast)")
-    loo.add_argument("--parameters", type=name_list, help="comma-separated free weights, or 'all' (default: the "
-                                                         "vehicle's default set)")
+    loo.add_argument("--parameters", type=name_list, help="comma-separated free weights, or 'all' (the "
+                                                         "default)")
     p.set_defaults(func=cmd_sensitivity)
 
     _design_parser(sub)

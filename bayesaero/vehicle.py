@@ -516,20 +516,30 @@ def _check_other_tables(doc: TomlDocument, data: Mapping[str, Any], aero: AeroDe
 DEFAULT_TERMS: tuple[str, ...] = ("0", "1", "2")
 
 
-def default_parameters(vehicle: Vehicle) -> list[str]:
-    """Weights estimated by default (least-squares fit and posterior alike).
-
-    The vehicle's ``[fit] parameters`` list, else its Mach terms (:data:`DEFAULT_TERMS`):
-    the incidence terms are held at nominal, since the angle of attack decays quickly.
-    """
+def stated_parameters(vehicle: Vehicle) -> list[str] | None:
+    """The weights the vehicle file says to estimate (its ``[fit] parameters`` list), or None."""
     fit = vehicle.extra.get("fit") if isinstance(vehicle.extra, Mapping) else None
-    if isinstance(fit, Mapping) and "parameters" in fit:
-        names = fit["parameters"]
-        where = str(vehicle.path or vehicle.name)
-        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-            raise InputError(Problem(where, "must be a list of parameter names", key="fit.parameters"))
-        check_parameters(names, vehicle, origin=where)
-        return list(names)
+    if not (isinstance(fit, Mapping) and "parameters" in fit):
+        return None
+    names = fit["parameters"]
+    where = str(vehicle.path or vehicle.name)
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise InputError(Problem(where, "must be a list of parameter names", key="fit.parameters"))
+    check_parameters(names, vehicle, origin=where)
+    return list(names)
+
+
+def default_parameters(vehicle: Vehicle) -> list[str]:
+    """A fixed set of weights, the same for every campaign of a vehicle.
+
+    The vehicle's ``[fit] parameters`` list, else its Mach terms (:data:`DEFAULT_TERMS`).
+    The fit's default is the weights a campaign's data determine
+    (:mod:`bayesaero.problem.determined`) unless the vehicle states a list; this set is
+    what needs one fixed before any data are seen (the experiment design's estimate).
+    """
+    stated = stated_parameters(vehicle)
+    if stated is not None:
+        return stated
     return [n for n in vehicle.aero.parameter_names if split_parameter_name(n)[1] in DEFAULT_TERMS]
 
 

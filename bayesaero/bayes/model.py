@@ -11,13 +11,14 @@ problem; its mass-matrix adaptation only has to correct the remaining factor.
 The physical values are ``pm.Deterministic`` ``aero`` (dims parameter) and ``x0``
 (dims trial, state).
 
-Free set. By default the weights the least-squares fit estimates
-(:func:`bayesaero.vehicle.default_parameters`: the vehicle's ``[fit] parameters``,
-else the Mach terms) are sampled and the incidence terms held at nominal; ``free="all"``
-samples all of them. On the built-in Basic Finner campaign this default posterior agrees
-with the fit (means within 0.1 sd, sds within 10 %) and its 90 % intervals cover the
-truth wherever the fit is within 1.6 sd of it (all but the CD trio, which the data put 1.76
-sd off in the fit and 1.79 in the posterior).
+Free set. By default every weight of the vehicle's tables is sampled, each with its prior
+(issue 12): a term the data hardly inform stays prior-dominated, which the posterior
+identifiability report flags (contraction, power scaling), instead of being held at a
+nominal value that may be wrong and biasing the weights correlated with it. ``free`` (a
+list) samples some and holds the others at ``fixed`` or their start value. Measured on
+the built-in Basic Finner campaign (seed 0): the 14 Mach terms alone, 2 x 1000 after 1000
+draws, took 643 s with the fit (`benchmarks/bayes.json`); all 24 weights (a 200 + 200
+check): tree depth 4.3 on average, every weight within 1.93 sd of the truth.
 
 Noise. When a trial's noise is known (``trial.noise``, simulated or from the range's
 sensor calibration) and ``noise="auto"``, it is fixed; otherwise (or with
@@ -312,14 +313,8 @@ def build_model(
         Per-model deviations of Cma0 and Cmq0 (module docstring).
     free : sequence of str or "all", optional
         Weights to sample; the others are held at ``fixed`` or their start value (the
-        nominal weights, or ``init``). Default: what the data of a campaign can determine,
-        the same set as the least-squares fit (:func:`bayesaero.vehicle.default_parameters`:
-        the vehicle's ``[fit] parameters``, else the Mach terms ``C*0..2``; the incidence
-        terms ``s^2``, ``s^4`` stay at nominal). ``"all"`` samples every weight: the
-        incidence terms are then prior-dominated on small-yaw flights, and through their
-        correlation with the Mach terms their weakly informative priors set the Mach
-        terms too (on the built-in Basic Finner campaign, all 24 free, half of the 90 %
-        intervals missed the truth).
+        nominal weights, or ``init``). Default (or ``"all"``): every weight of the
+        vehicle's tables, each with its prior (module docstring).
     fixed : mapping, optional
         Values of the weights that are not sampled.
     init : path or dict, optional
@@ -355,11 +350,7 @@ def build_model(
     vehicle = campaign.vehicle
     aero = vehicle.aero
     names = aero.parameter_names
-    if free is None:
-        from ..vehicle import default_parameters
-
-        free = default_parameters(vehicle)
-    elif isinstance(free, str) and free == "all":
+    if free is None or (isinstance(free, str) and free == "all"):
         free = names
     free = tuple(free)
     unknown = set(free) - set(names)
@@ -468,13 +459,17 @@ def build_model(
                 extra_sd.append(tau_scale[n])
     cov = laplace_covariance(trials, aero, values, x0, start_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
                              launch, extra, extra_sd)
-    if est is not None:
-        # Trust the fit's marginal sds where it gives them (same correlation structure).
+    sds = parameter_sds(est) if est is not None else {}
+    if sds and set(free) <= set(sds):
+        # Trust the fit's marginal sds (same correlation structure) only when the fit
+        # estimated every sampled weight. Where the sampler frees weights the fit held, the
+        # fit's sds of the others are conditional on the held values, the Laplace
+        # correlations are not, and the mix is no covariance of anything: on the built-in
+        # Basic Finner campaign, all 24 weights sampled from the 14-weight fit, NUTS ran at
+        # tree depth 10 (one draw a minute).
         sd_fit = np.sqrt(np.diag(cov)).copy()
-        sds = parameter_sds(est)
         for j, n in enumerate(free):
-            if n in sds:
-                sd_fit[j] = sds[n]
+            sd_fit[j] = sds[n]
         d = np.sqrt(np.diag(cov))
         cov = cov / np.outer(d, d) * np.outer(sd_fit, sd_fit)
     n_f = free_idx.size

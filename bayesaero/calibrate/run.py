@@ -69,13 +69,18 @@ def prepare(plan: Plan, *, noise: str = "auto", prior_scale: float = 1.0, free: 
     """
     from ..bayes.model import build_model
     from ..bayes.priors import AeroPrior, FlightEnvelope, aero_prior
+    from ..vehicle import default_parameters
 
     reference = simulate(plan, seed=REFERENCE_SEED)
     full = aero_prior(reference)
     if prior_scale != 1.0:
         full = AeroPrior(full.names, full.mean, full.cov * prior_scale**2,
                          {n: f"{s}; sd x {prior_scale:g} (calibrate --prior-scale)" for n, s in full.sources.items()})
-    cm = build_model(reference, noise=noise, priors=full, free=None if free is None else list(free))
+    # Not the sampler's default (every weight): drawn from their wide priors, the incidence
+    # terms make flights no range fires, on which the replicate's least-squares start fails
+    # far more often than it already does (docs/BAYES.md, "Where the replicates fail").
+    cm = build_model(reference, noise=noise, priors=full,
+                     free=default_parameters(plan.vehicle) if free is None else list(free))
     prior = reference_prior(cm, full)
     env = FlightEnvelope.of_campaign(reference)
     machs = sorted({round(t.launch.mach0, 1) for t in reference.trials.values()} | {round(env.mach_min, 1)})
@@ -123,8 +128,9 @@ def run_calibration(
         range fires (negative drag, statically unstable), where the least-squares start
         fails; a narrower prior checks the inference on plausible vehicles.
     free : sequence of str, optional
-        The sampled weights (default the model's: the fit's set); the others are held at
-        their nominal values in the truths and the model alike.
+        The sampled weights (default the vehicle's fixed set,
+        :func:`bayesaero.vehicle.default_parameters`: its ``[fit] parameters`` or its Mach
+        terms); the others are held at their nominal values in the truths and the model alike.
     progress : bool or callable
         Progress lines (run_many's).
     indices : sequence of int, optional

@@ -124,7 +124,9 @@ def fitted_clock_offsets(fit: Any, thresholds: Thresholds = DEFAULT_THRESHOLDS,
     if not getattr(fit, "converged_", False):
         return {t: {"radar_offset_s": None, "sd_s": None, "flagged": False, "status": "not determined",
                     "reason": "the fit did not converge"} for t in ids}
-    items = [(t, fit.data_[t], fit.solutions_[t], fit.aero_, fit.x0_[t], fit.uncertainty_) for t in ids]
+    # The Schur complement needs the fit's (J^T J)^-1, not bounds widened by held weights.
+    unc = fit.noise_uncertainty_
+    items = [(t, fit.data_[t], fit.solutions_[t], fit.aero_, fit.x0_[t], unc) for t in ids]
     S, b, vdot = _offset_information(items, fit.solver)
     free = [ids.index(t) for t in seed if t in ids]
     chosen: dict[int, dict] = {}

@@ -14,18 +14,24 @@ tabular coefficients are projected onto the polynomial weights
 (:func:`project_tabular`). Hand-given starts (``x0``, ``start``) override both.
 
 Which weights (``parameters``). The thesis fits the weights that its identifiability
-analysis selects. Without that result the default (:func:`default_parameters`) is:
+analysis selects, and so does the default here (issue 12):
 
 * the ``fit.parameters`` list of the vehicle description, when it has one; else
-* every **Mach term** (keys ``0, 1, 2``: ``CD0, CD1, CD2, CLa0, CLa1, Clp0, Clp1, Cld0,
-  Cld1, Cma0, Cma1, Cma2, Cmq0, Cmq1 ...``), with the **incidence terms** (``sin^2``,
-  ``sin^4``, ``M sin``, the ``Da`` spline) held at the vehicle's nominal values.
+* the weights **this campaign's data determine** against their prior
+  (:mod:`bayesaero.problem.determined`: Cramer-Rao sd at most half the prior sd), every
+  other weight held at the vehicle's nominal value with its prior sd carried into the
+  bounds of the fitted ones (a consider covariance). Held weights are listed in
+  ``held_`` with value, source and reason.
 
-Why: in the free flights of the thesis the total angle of attack decays within the
-first tenth of a second (Basic Finner: 6.7 -> 0.4 deg, thesis 4.2.2), so the incidence
-terms act on few samples and are weakly determined and strongly correlated with the
-constant terms; the thesis fixes ``CD4`` and ``Cmq4`` (non identifiable) and estimates
-the others only in a later iteration (4.1.3.1). Whatever the selection, a weight that the
+Why not a fixed set. The Mach terms alone (``C*0..2``, the incidence terms held) were the
+default before: right where the vehicle file's nominal incidence terms are the truth, as
+in the built-in campaigns, and biased everywhere else, with sds conditional on held
+values that are wrong (issue 12: on a 20 mm finner campaign of two trials at one Mach
+number, CD2 came out 14 sds from the truth). In the thesis's flights the total angle of
+attack decays within the first tenth of a second (Basic Finner: 6.7 -> 0.4 deg, thesis
+4.2.2), so the incidence terms are weakly determined and strongly correlated with the
+constant terms; the thesis fixes ``CD4`` and ``Cmq4`` (non identifiable); the rule finds
+the same two on the built-in Basic Finner campaign. Whatever the selection, a weight that the
 data do not determine at the start or at the optimum (Cramer-Rao analysis) is held at
 its start value and reported "not determined", never as a garbage number.
 """
@@ -45,7 +51,7 @@ from ..errors import InputError, IntegrationError, Problem
 from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, x0_parameter
 from ..problem.determined import determined_weights
 from ..problem.priors import AeroPrior, aero_prior
-from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters
+from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters, stated_parameters
 from .derived import cna_curve, residuals_of, stability_along, trial_costs
 from .residuals import EnvelopePenalty, OutputError, fit_selected, flight_ranges, state_grid
 from .single import X0_HALF_WIDTH, SingleFit, resolve_bounds, x_scales
@@ -115,11 +121,13 @@ class MultipleFit:
     Parameters
     ----------
     parameters : sequence of str or "determined", optional
-        Weights to fit (``"CD0"``, ``"Cma1"``, ...); default :func:`default_parameters`.
-        ``"determined"``: the weights the data determine against their prior
+        Weights to fit (``"CD0"``, ``"Cma1"``, ...) or ``"determined"``: the weights the
+        data determine against their prior
         (:func:`bayesaero.problem.determined.determined_weights` at the single fits'
         initial states and the nominal weights); the others are held and their prior
         uncertainty enters the bounds (``consider``, default the campaign's prior then).
+        Default: the vehicle's ``[fit] parameters`` list when it states one, else
+        ``"determined"`` (the free set follows the campaign).
     solver : RK4
     single : SingleFit, optional
         Settings (fitted in place when not fitted yet) or a fitted instance of the single
@@ -147,8 +155,8 @@ class MultipleFit:
         Prior of the weights whose uncertainty the bounds carry for every held weight (a
         consider covariance, :func:`~bayesaero.fit.uncertainty.with_consider`): "auto" the
         campaign's prior (:func:`bayesaero.problem.priors.aero_prior`), None none (the
-        bounds are then conditional on the held values). Default: "auto" with
-        ``parameters="determined"``, else None.
+        bounds are then conditional on the held values). Default: "auto" when the
+        determined weights are fitted, else None.
 
     Attributes
     ----------
@@ -186,6 +194,8 @@ class MultipleFit:
         The selection behind ``parameters="determined"``.
     sd_noise_ : dict
         Weight -> sd from the noise alone (before the consider covariance).
+    noise_uncertainty_ : Uncertainty
+        ``uncertainty_`` from the noise alone, ``(J^T J)^-1`` (the same object without held weights).
     notes_ : list of str
     """
 
@@ -212,13 +222,11 @@ class MultipleFit:
 
     def _check(self, campaign: Campaign) -> list[str]:
         vehicle = campaign.vehicle
-        if isinstance(self.parameters, str) and self.parameters == "determined":
+        selection = self._selection(vehicle)
+        if selection == "determined":
             names = list(vehicle.aero.parameter_names)  # the candidates; chosen once the single fits are known
-        elif isinstance(self.parameters, str):
-            raise InputError(Problem("parameters", f"must be a list of weights or 'determined', got {self.parameters!r}"))
         else:
-            names = (check_parameters(list(self.parameters), vehicle) if self.parameters is not None
-                     else default_parameters(vehicle))
+            names = check_parameters(list(selection), vehicle)
         if isinstance(self.consider, str) and self.consider != "auto":
             raise InputError(Problem("consider", f"must be an AeroPrior, 'auto' or None, got {self.consider!r}"))
         problems = []
@@ -239,6 +247,15 @@ class MultipleFit:
             raise InputError(problems)
         return names
 
+    def _selection(self, vehicle) -> list[str] | str:
+        """The weights to fit, or "determined": ``parameters``, else the vehicle's ``[fit] parameters``, else "determined"."""
+        if self.parameters is None:
+            stated = stated_parameters(vehicle)
+            return "determined" if stated is None else stated
+        if isinstance(self.parameters, str) and self.parameters != "determined":
+            raise InputError(Problem("parameters", f"must be a list of weights or 'determined', got {self.parameters!r}"))
+        return self.parameters if isinstance(self.parameters, str) else list(self.parameters)
+
     def fit(self, campaign: Campaign) -> "MultipleFit":
         """Fit the campaign; returns self."""
         free = self._check(campaign)
@@ -254,7 +271,7 @@ class MultipleFit:
         aero = vehicle.aero
         launch = ({tid: LaunchDirection.of_trial(campaign.trials[tid], self.launch_direction_sd_deg) for tid in campaign.trials}
                   if self.launch_direction_sd_deg else {})
-        determined = self.parameters == "determined"
+        determined = self._selection(vehicle) == "determined"
         consider = self.consider if self.consider is not None else ("auto" if determined else None)
         prior = aero_prior(campaign) if consider == "auto" else consider
         self.determined_ = None
@@ -332,6 +349,9 @@ class MultipleFit:
             self.sd_noise_ = {n: (float(v) if np.isfinite(v) else None) for n, v in zip(base_unc.names, sd_noise)
                               if n in aero.parameter_names}
         unc = with_held(base_unc, sel.held, all_names, dict(zip(aero.parameter_names, vals)))
+        # Linearised estimates made at the optimum (the radar clock offsets) need (J^T J)^-1.
+        self.noise_uncertainty_ = (unc if base_unc is sel.uncertainty
+                                   else with_held(sel.uncertainty, sel.held, all_names, dict(zip(aero.parameter_names, vals))))
         ev = problem.evaluate(m.theta, sensitivities=False, state_time={d.trial_id: state_grid(d.case) for d in sel.data})
         self.parameters_ = list(free)
         self.aero_ = fitted
@@ -342,7 +362,6 @@ class MultipleFit:
         self.covariance_ = unc.covariance
         self.correlation_ = unc.correlation
         self.sd_ = {n: unc.entry(n)["sd"] for n in free}
-        self.uncertainty_ = unc
         # An optimizer that stops at a point the model cannot fit (a local minimum, data
         # faults left in) has converged to nothing a range engineer can use: the weighted
         # residuals must be of the size of the noise.
@@ -400,7 +419,7 @@ class MultipleFit:
                 reason, source = f"not determined by the data: {self.determined_.held[n]}", f"nominal value, {where}"
             else:
                 reason = ("not in --parameters" if self.parameters is not None else
-                          "not among the default weights (the vehicle's [fit] parameters or its Mach terms)")
+                          "not in the vehicle's [fit] parameters")
                 source = f"nominal value, {where}"
             if self.start and n in self.start and n not in held_in_fit:
                 source = "start given by the user"

@@ -14,6 +14,8 @@ from bayesaero.fit import fit_campaign
 from bayesaero.simulate import simulate, simulate_to
 
 TARGETS = ["CD1", "CD2", "Cma1", "Cma2", "Cmq1"]
+#: The fit's weights: the Basic Finner's Mach terms.
+MACH_TERMS = ["CD0", "CD1", "CD2", "CLa0", "CLa1", "Clp0", "Clp1", "Cld0", "Cld1", "Cma0", "Cma1", "Cma2", "Cmq0", "Cmq1"]
 
 CANDIDATES = """
 name = "reduced-next-shots"
@@ -59,7 +61,10 @@ def reduced(basic_finner_plan, tmp_path_factory):
                    for t in basic_finner_plan.trials if t.id in ("case1", "case3", "case4"))
     plan = dataclasses.replace(basic_finner_plan, trials=trials, path=None)
     simulate_to(plan, root / "campaign", seed=3)
-    assert main(["fit", str(root / "campaign"), "--strategy", "multiple", "--out", str(root / "fit")]) in (0, 3)
+    # A fixed free set before and after the new shot (the default follows the data, which
+    # the shot changes): the predicted shrinkage is of the same weights' sds.
+    assert main(["fit", str(root / "campaign"), "--strategy", "multiple", "--out", str(root / "fit"),
+                 "--parameters", ",".join(MACH_TERMS)]) in (0, 3)
     (root / "candidates.toml").write_text(CANDIDATES)
     return plan, root
 
@@ -92,7 +97,7 @@ def test_new_mach_shot_ranks_first_and_its_predicted_shrinkage_comes_true(reduce
     model = plan.vehicle.models[cand.plan.model]
     new = dataclasses.replace(cand.plan, id="new", x0=cand.x0_for(plan.truth, model, plan.atmosphere.speed_of_sound_m_s))
     extended = simulate(dataclasses.replace(plan, trials=plan.trials + (new,)), seed=3)
-    _, after, _ = fit_campaign(extended, "multiple", root / "fit-after")
+    _, after, _ = fit_campaign(extended, "multiple", root / "fit-after", MACH_TERMS)
     assert after["converged"]
     top = doc["ranking"][0]
     for n in TARGETS:

@@ -88,7 +88,11 @@ def test_estimates_file_layout(runs):
     assert set(t["V0"]) >= {"estimate", "sd"} and 1.5 < t["mach_mean"] < 3.0
     assert on_disk["noise"]["case1"] == {"radar_m_s": 0.3, "magnetometer": 1e-7, "radar_estimated": False,
                                          "magnetometer_estimated": False}
-    assert on_disk["fixed"]["CD3"] == c.vehicle.aero.values["CD3"]           # held at nominal
+    held = on_disk["held"]                       # the default: the weights the data determine (issue 12)
+    assert held and set(held) == set(on_disk["fixed"]) == set(on_disk["determined"]["held"])
+    for n, h in held.items():                    # held at nominal, saying so, with the prior sd considered
+        assert on_disk["fixed"][n] == h["value"] == c.vehicle.aero.values[n]
+        assert h["source"].startswith("nominal value") and h["prior_sd"] > 0
     assert on_disk["trials"]["case5"]["stability"]["statically_stable"]
     pairs = on_disk["derived"]["CNa"]["pairs"]
     assert {tuple(p["trials"]) for p in pairs} >= {("case4", "case5")}

@@ -90,15 +90,16 @@ def test_model_compiles_in_numba_mode_without_object_mode_warning(campaign):
     assert {"trial", "parameter", "state", "channel"} <= set(pymc_model.coords)
 
 
-def test_default_free_set_is_the_fits_and_all_samples_every_weight(campaign):
-    from bayesaero.fit.multiple import default_parameters
-
-    cm = build_model(campaign, hierarchical=False)
-    assert list(cm.free) == default_parameters(campaign.vehicle)
-    assert all(n[-1] in "012" for n in cm.free)
-    assert set(cm.fixed) == set(campaign.vehicle.aero.parameter_names) - set(cm.free)
-    cm = build_model(campaign, free="all", hierarchical=False)
-    assert cm.free == campaign.vehicle.aero.parameter_names and not cm.fixed
+def test_by_default_every_weight_is_sampled_and_a_list_holds_the_others(campaign):
+    """Issue 12, item 2: the sampler carries every term of the vehicle's tables by default."""
+    names = campaign.vehicle.aero.parameter_names
+    for free in (None, "all"):
+        cm = build_model(campaign, free=free, hierarchical=False)
+        assert cm.free == names and not cm.fixed
+    mach_terms = [n for n in names if n[-1] in "012"]
+    cm = build_model(campaign, free=mach_terms, hierarchical=False)
+    assert list(cm.free) == mach_terms
+    assert set(cm.fixed) == set(names) - set(mach_terms)
 
 
 def test_every_held_weight_says_where_its_value_comes_from(campaign):

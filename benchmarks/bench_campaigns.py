@@ -4,7 +4,7 @@
 Usage::
 
     python benchmarks/bench_campaigns.py [--work DIR] [--out benchmarks/campaigns.json]
-                                         [--only NAME,...] [--fit-only] [--draws 1000] [--tune 1000]
+                                         [--only NAME,...] [--fit-only [--mach-terms]] [--draws 1000] [--tune 1000]
 
 Six simulated campaigns (:data:`CAMPAIGNS`) differ from the two built-in ones in calibre
 (20 to 80 mm; the finner and the capsule scaled geometrically: lengths k, mass k^3,
@@ -238,14 +238,17 @@ def _worst(table: dict) -> tuple[str | None, float | None]:
     return n, zs[n]
 
 
-def run_one(c: BenchCampaign, folder: Path, *, fit_only: bool, draws: int, tune: int) -> dict:
+def run_one(c: BenchCampaign, folder: Path, *, fit_only: bool, draws: int, tune: int, mach_terms: bool = False) -> dict:
     from bayesaero.pipeline import run_fit, run_sample
+    from bayesaero.vehicle import default_parameters
 
     campaign_dir = build(c, folder)
     campaign = load_campaign(campaign_dir)
     truth = dict(campaign.truth.values)
     t = time.perf_counter()
-    fit = run_fit(campaign, "multiple", folder / "fit", plots=False, command="bench_campaigns")
+    parameters = default_parameters(campaign.vehicle) if mach_terms else None
+    fit = run_fit(campaign, "multiple", folder / ("fit-mach-terms" if mach_terms else "fit"), parameters, plots=False,
+                  command="bench_campaigns")
     fit_wall = time.perf_counter() - t
     fz = _z_table(fit["parameters"], truth, "estimate")
     worst, worst_z = _worst(fz)
@@ -301,6 +304,8 @@ def main(argv=None) -> int:
     ap.add_argument("--draws", type=int, default=1000)
     ap.add_argument("--tune", type=int, default=1000)
     ap.add_argument("--again", action="store_true", help="recompute finished campaigns")
+    ap.add_argument("--mach-terms", dest="mach_terms", action="store_true",
+                    help="with --fit-only: the fit of the Mach terms alone, incidence terms held (the default before issue 12)")
     args = ap.parse_args(argv)
     from run import machine_info
 
@@ -313,7 +318,9 @@ def main(argv=None) -> int:
     out = Path(args.out)
     doc = json.loads(out.read_text()) if out.exists() else {}
     doc.setdefault("campaigns", {})
-    mode = "fit" if args.fit_only else f"fit+posterior {args.draws}x{args.tune}"
+    if args.mach_terms and not args.fit_only:
+        ap.error("--mach-terms goes with --fit-only")
+    mode = ("fit-mach-terms" if args.mach_terms else "fit") if args.fit_only else f"fit+posterior {args.draws}x{args.tune}"
     for c in CAMPAIGNS:
         if c.name not in chosen:
             continue
@@ -324,7 +331,7 @@ def main(argv=None) -> int:
             print(f"{c.name}: reused {done}")
         else:
             print(f"{c.name}: {c.what}", flush=True)
-            result = run_one(c, folder, fit_only=args.fit_only, draws=args.draws, tune=args.tune)
+            result = run_one(c, folder, fit_only=args.fit_only, draws=args.draws, tune=args.tune, mach_terms=args.mach_terms)
             result["mode"] = mode
             write_text_atomic(done, json.dumps(result, indent=1, allow_nan=False))
         f = result["fit"]
@@ -335,7 +342,10 @@ def main(argv=None) -> int:
             line += (f"; posterior {p['n_sampled']} weights, max |z| {p['max_abs_z']:.2f} ({p['worst']}), "
                      f"R-hat {p['max_rhat']:.4f}, ESS {p['min_ess_bulk']:.0f}, {p['divergences']} div, {p['wall_s']:.0f} s")
         print(line, flush=True)
-        doc["campaigns"][c.name] = result
+        if args.fit_only:  # beside the full results, never over them
+            doc.setdefault(mode, {})[c.name] = {k: v for k, v in result["fit"].items() if k != "weights"}
+        else:
+            doc["campaigns"][c.name] = result
         doc["targets"] = TARGETS
         doc["machine"] = machine_info()
         write_text_atomic(out, json.dumps(doc, indent=1, allow_nan=False) + "\n")

@@ -102,6 +102,19 @@ def test_by_default_every_weight_is_sampled_and_a_list_holds_the_others(campaign
     assert set(cm.fixed) == set(names) - set(mach_terms)
 
 
+def test_the_fits_sds_scale_the_chains_only_when_it_estimated_every_sampled_weight(campaign):
+    """Where the sampler frees a weight the start fit held, the fit's sds of the others are
+    conditional on the held value: mixed with the Laplace correlations of the larger set
+    they are no covariance, and NUTS ran at tree depth 10 (issue 12). The whitening is
+    then the Laplace covariance alone."""
+    tiny = {"parameters": {"CD0": {"estimate": 1.3, "sd": 1e-9}}}
+    without_sd = {"parameters": {"CD0": {"estimate": 1.3}}}
+    kw = dict(hierarchical=False, free=["CD0", "Cma0"])
+    np.testing.assert_allclose(build_model(campaign, init=tiny, **kw).scale_aero,
+                               build_model(campaign, init=without_sd, **kw).scale_aero)
+    assert build_model(campaign, init=tiny, hierarchical=False, free=["CD0"]).scale_aero[0] == pytest.approx(1e-9)
+
+
 def test_every_held_weight_says_where_its_value_comes_from(campaign):
     """Issue 12, item 1: a weight the sampler does not sample is listed with its source."""
     vehicle = campaign.vehicle

@@ -110,3 +110,30 @@ def test_bad_parameters_word_is_refused(short_finner_campaign_module):
 
     with pytest.raises(InputError, match="determined"):
         MultipleFit(parameters="everything").fit(short_finner_campaign_module)
+
+
+def test_the_default_is_the_determined_set_unless_the_vehicle_states_one(determined_fit, short_finner_campaign_module):
+    """Issue 12, item 1: by default the free set follows the campaign; a vehicle file's
+    ``[fit] parameters`` list is a stated choice and is honoured."""
+    import dataclasses
+
+    campaign = short_finner_campaign_module
+    fit = MultipleFit().fit(campaign)
+    assert fit.determined_ is not None and fit.parameters_ == determined_fit.parameters_
+    stated = ["CD0", "CD1", "Cma0", "Cmq0"]
+    vehicle = dataclasses.replace(campaign.vehicle, extra={**campaign.vehicle.extra, "fit": {"parameters": stated}})
+    fit = MultipleFit().fit(dataclasses.replace(campaign, vehicle=vehicle))
+    assert fit.determined_ is None and fit.parameters_ == stated
+    assert fit.held_["CLa0"]["reason"] == "not in the vehicle's [fit] parameters"
+
+
+def test_estimates_made_at_the_optimum_use_the_noise_only_covariance(determined_fit):
+    """The radar clock offsets are linearised at the optimum with (J^T J)^-1: the bounds
+    widened by the held weights' prior would be another matrix (a -5 ms offset came out
+    -38 ms with them)."""
+    fit = determined_fit
+    noise = fit.noise_uncertainty_
+    for n, sd in fit.sd_noise_.items():
+        if sd is not None:
+            assert noise.entry(n)["sd"] == pytest.approx(sd, rel=1e-12)
+    assert any(fit.entry(n)["sd"] > 1.01 * fit.sd_noise_[n] for n in fit.sd_noise_ if fit.sd_noise_[n])

@@ -696,10 +696,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress-every", type=nonnegative_float, default=15.0, metavar="S",
                    help="print a progress line to stderr every S seconds while the chains run (draws per chain, "
                         "divergences so far, time left); 0: none")
-    p.add_argument("--adaptation", choices=["diag", "low_rank"], default="diag",
-                   help="nutpie mass-matrix adaptation; low_rank also learns correlations the whitening leaves "
-                        "(docs/BAYES.md: on the built-in Basic Finner campaign R-hat 1.006 instead of 1.015, "
-                        "divergences 0.75 %% instead of 0.45 %%)")
+    p.add_argument("--adaptation", choices=["low_rank", "diag"], default="low_rank",
+                   help="nutpie mass-matrix adaptation; low_rank (the default) also learns correlations the "
+                        "whitening leaves (docs/BAYES.md: on the built-in Basic Finner campaign, every weight "
+                        "sampled, 0.17 %% divergent transitions instead of 3.75 %% with diag)")
     p.add_argument("--likelihood", choices=["normal", "student_t"], default="normal",
                    help="student_t is robust to outliers such as sky-screen spikes")
     p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (the default: every weight "

@@ -128,7 +128,7 @@ def main() -> None:
     ap.add_argument("--analyse", default=None, help="only analyse an existing --full output folder")
     ap.add_argument("--space-probe", dest="space_probe", default=None, metavar="DIR",
                     help="sample the built-in space-probe campaign into DIR (or analyse DIR if it holds a posterior)")
-    ap.add_argument("--adaptation", default="diag", choices=["diag", "low_rank"], help="nutpie mass-matrix adaptation")
+    ap.add_argument("--adaptation", default="low_rank", choices=["low_rank", "diag"], help="nutpie mass-matrix adaptation")
     ap.add_argument("--target-accept", dest="target_accept", type=float, default=None)
     ap.add_argument("--single-process", dest="chain_processes", action="store_false",
                     help="both chains in one nutpie process (nutpie then uses one worker thread here)")

@@ -252,7 +252,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
            cores: int | None = None, progress: Callable[[str], None] | None = None, progress_every_s: float = 15.0,
            prior_draws: int = 500,
            chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
-           provenance: Mapping[str, Any] | None = None, adaptation: str = "diag", target_accept: float | None = None,
+           provenance: Mapping[str, Any] | None = None, adaptation: str = "low_rank", target_accept: float | None = None,
            **model_kwargs: Any) -> xr.DataTree:
     """Sample the posterior of a campaign.
 
@@ -287,9 +287,13 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
         and the check in ``diagnostics.json`` (:mod:`.predictive`).
     provenance : mapping, optional
         Recorded in every file (command, versions, seed).
-    adaptation : {"diag", "low_rank"}
-        nutpie's mass-matrix adaptation: diagonal, or diagonal plus a low-rank part learned
-        from the draws' gradients (for correlations the whitening leaves).
+    adaptation : {"low_rank", "diag"}
+        nutpie's mass-matrix adaptation: diagonal plus a low-rank part learned from the
+        draws' gradients (for correlations the whitening leaves), or diagonal. Low rank
+        is the default since every weight is sampled (issue 12): on the built-in Basic
+        Finner campaign, all 24 weights, 1 divergent transition in 600 draws (300 + 300
+        per chain) against 75 in 2000 with the diagonal one (1000 + 1000); on a 4-trial
+        40 mm finner campaign with unknown noise, 2 against 8 in 600 (docs/BAYES.md).
     target_accept : float, optional
         NUTS target acceptance (default the sampler's, 0.8); higher means smaller steps
         and fewer divergences.

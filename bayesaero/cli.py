@@ -699,7 +699,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--adaptation", choices=["low_rank", "diag"], default="low_rank",
                    help="nutpie mass-matrix adaptation; low_rank (the default) also learns correlations the "
                         "whitening leaves (docs/BAYES.md: on the built-in Basic Finner campaign, every weight "
-                        "sampled, 0.17 %% divergent transitions instead of 3.75 %% with diag)")
+                        "sampled, min ESS bulk 461 instead of 321 with diag)")
     p.add_argument("--likelihood", choices=["normal", "student_t"], default="normal",
                    help="student_t is robust to outliers such as sky-screen spikes")
     p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (the default: every weight "

@@ -295,6 +295,31 @@ def _met(r: dict) -> dict:
             "wall": p["wall_s"] + r["fit"]["wall_s"] <= T["max_posterior_wall_s"]}
 
 
+def markdown_table(doc: dict) -> str:
+    """The table of docs/BAYES.md from a ``campaigns.json`` document (``--table``)."""
+    rows = ["| campaign | fit of the Mach terms (before): max \\|z\\| | default fit: weights, held, max \\|z\\| | "
+            "posterior: weights, max \\|z\\| | R-hat | min ESS bulk | divergences | wall (fit + posterior) |",
+            "|---|---|---|---|---|---|---|---|"]
+    before = doc.get("fit-mach-terms", {})
+    for c in CAMPAIGNS:
+        r = doc["campaigns"].get(c.name)
+        b = before.get(c.name)
+        old = "-" if b is None else f"{b['max_abs_z']:.1f} ({b['worst']}; {b['n_outside_3sd']} of {b['n_estimated']} outside 3 sd)"
+        f = r["fit"] if r is not None else doc.get("fit", {}).get(c.name)
+        if f is None:
+            rows.append(f"| {c.name} | {old} | not run | | | | | |")
+            continue
+        fit = f"{f['n_estimated']}, {len(f['held'])}, {f['max_abs_z']:.2f} ({f['worst']})"
+        p = None if r is None else r.get("posterior")
+        if p is None:
+            rows.append(f"| {c.name} | {old} | {fit} | not run | | | | |")
+            continue
+        rows.append(f"| {c.name} | {old} | {fit} | {p['n_sampled']}, {p['max_abs_z']:.2f} ({p['worst']}) | "
+                    f"{p['max_rhat']:.4f} | {p['min_ess_bulk']:.0f} | {p['divergences']} "
+                    f"({100 * p['divergence_fraction']:.2f} %) | {f['wall_s'] + p['wall_s']:.0f} s |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", default=str(ROOT / "benchmarks" / "_campaigns"), help="result folders (resumable)")
@@ -306,7 +331,11 @@ def main(argv=None) -> int:
     ap.add_argument("--again", action="store_true", help="recompute finished campaigns")
     ap.add_argument("--mach-terms", dest="mach_terms", action="store_true",
                     help="with --fit-only: the fit of the Mach terms alone, incidence terms held (the default before issue 12)")
+    ap.add_argument("--table", action="store_true", help="print the markdown table of --out and stop")
     args = ap.parse_args(argv)
+    if args.table:
+        print(markdown_table(json.loads(Path(args.out).read_text())))
+        return 0
     from run import machine_info
 
     names = [c.name for c in CAMPAIGNS]

@@ -10,7 +10,7 @@ Campaign: ``simulate(load_plan(builtin_plan_path("basic-finner")), seed=0)`` (5 
 wall clock (``time.perf_counter``), one pinned core, one BLAS/numba thread:
 
 * ``single``: the automatic first guesses and single fits of the five trials;
-* ``multiple``: the multiple fit (default parameters, 14 weights + 45 initial states)
+* ``multiple``: the multiple fit (its default: the weights the data determine, 22 of 24 here, + 45 initial states)
   started from those single fits — the number the issue asks for (< 60 s), with its
   iterations (Jacobian evaluations - 1, summed over the least-squares runs) and
   residual evaluations;

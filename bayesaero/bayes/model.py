@@ -15,10 +15,10 @@ Free set. By default every weight of the vehicle's tables is sampled, each with 
 (issue 12): a term the data hardly inform stays prior-dominated, which the posterior
 identifiability report flags (contraction, power scaling), instead of being held at a
 nominal value that may be wrong and biasing the weights correlated with it. ``free`` (a
-list) samples some and holds the others at ``fixed`` or their start value. Measured on
-the built-in Basic Finner campaign (seed 0): the 14 Mach terms alone, 2 x 1000 after 1000
-draws, took 643 s with the fit (`benchmarks/bayes.json`); all 24 weights (a 200 + 200
-check): tree depth 4.3 on average, every weight within 1.93 sd of the truth.
+list) samples some and holds the others at ``fixed`` or their start value. What it costs,
+on the built-in Basic Finner campaign (seed 0, 2 x 1000 after 1000, fit included): the 14
+Mach terms alone 643 s, all 24 weights 906 s (tree depth 3.9 instead of 3; docs/BAYES.md,
+"Results", for the divergences this brought and the low-rank adaptation that removes them).
 
 Noise. When a trial's noise is known (``trial.noise``, simulated or from the range's
 sensor calibration) and ``noise="auto"``, it is fixed; otherwise (or with

@@ -290,10 +290,10 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     adaptation : {"low_rank", "diag"}
         nutpie's mass-matrix adaptation: diagonal plus a low-rank part learned from the
         draws' gradients (for correlations the whitening leaves), or diagonal. Low rank
-        is the default since every weight is sampled (issue 12): on the built-in Basic
-        Finner campaign, all 24 weights, 1 divergent transition in 600 draws (300 + 300
-        per chain) against 75 in 2000 with the diagonal one (1000 + 1000); on a 4-trial
-        40 mm finner campaign with unknown noise, 2 against 8 in 600 (docs/BAYES.md).
+        is the default since every weight is sampled (issue 12): it mixes better (min ESS
+        bulk 461 against 321 on the built-in Basic Finner campaign, 589 against 267 on a
+        4-trial 40 mm finner campaign, 2 x 1000 after 1000), though neither removes the
+        divergences the sin^4 drag weight brings (docs/BAYES.md, "Results").
     target_accept : float, optional
         NUTS target acceptance (default the sampler's, 0.8); higher means smaller steps
         and fewer divergences.

@@ -344,7 +344,9 @@ class MultipleFit:
             k = problem.n_information_rows
             held_problem = OutputError(sel.data, fitted, held_weights, x0_fit, x0_free=(), launch=launch)
             J_held = held_problem.evaluate(held_problem.pack(), raise_on_failure=True).jacobian[:k]
-            base_unc, sd_noise = with_consider(base_unc, m.evaluation.jacobian[:k], J_held,
+            J_fitted = m.evaluation.jacobian[:k]
+            J_fitted = J_fitted.toarray() if hasattr(J_fitted, "toarray") else J_fitted  # sparse=True: CSR
+            base_unc, sd_noise = with_consider(base_unc, J_fitted, J_held,
                                                prior.subset(tuple(held_weights)).cov, held_weights)
             self.sd_noise_ = {n: (float(v) if np.isfinite(v) else None) for n, v in zip(base_unc.names, sd_noise)
                               if n in aero.parameter_names}

@@ -137,3 +137,13 @@ def test_estimates_made_at_the_optimum_use_the_noise_only_covariance(determined_
         if sd is not None:
             assert noise.entry(n)["sd"] == pytest.approx(sd, rel=1e-12)
     assert any(fit.entry(n)["sd"] > 1.01 * fit.sd_noise_[n] for n in fit.sd_noise_ if fit.sd_noise_[n])
+
+
+def test_the_block_sparse_fit_considers_its_held_weights_as_the_dense_one(determined_fit, short_finner_campaign_module):
+    """``sparse=True`` (CSR Jacobian, LSMR) with held weights: the consider covariance
+    needs the dense rows (it raised on the CSR matrix)."""
+    fit = MultipleFit(parameters="determined", sparse=True).fit(short_finner_campaign_module)
+    assert fit.parameters_ == determined_fit.parameters_
+    for n in fit.parameters_:
+        if determined_fit.sd_[n] is not None:
+            assert fit.sd_[n] == pytest.approx(determined_fit.sd_[n], rel=0.05), n

@@ -170,19 +170,31 @@ def _format_value(value: Any) -> str:
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
+def _is_array_of_tables(value: Any) -> bool:
+    return isinstance(value, (list, tuple)) and bool(value) and all(isinstance(v, Mapping) for v in value)
+
+
 def dumps(data: Mapping[str, Any]) -> str:
-    """TOML text for nested mappings (tables) of scalars and lists."""
+    """TOML text for nested mappings (tables) of scalars and lists; a non-empty list of
+    mappings is an array of tables (``[[trials]]``)."""
     out: list[str] = []
 
-    def emit(table: Mapping[str, Any], name: str) -> None:
-        scalars = [(k, v) for k, v in table.items() if not isinstance(v, Mapping)]
+    def emit(table: Mapping[str, Any], name: str, header: str | None = None) -> None:
+        arrays = [(k, v) for k, v in table.items() if _is_array_of_tables(v)]
+        scalars = [(k, v) for k, v in table.items() if not isinstance(v, Mapping) and not _is_array_of_tables(v)]
         tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
-        if name and (scalars or not tables):
+        if header is not None:
+            out.append(header)
+        elif name and (scalars or not (tables or arrays)):
             out.append(f"\n[{name}]")
         for k, v in scalars:
             out.append(f"{k} = {_format_value(v)}")
         for k, v in tables:
             emit(v, f"{name}.{k}" if name else k)
+        for k, v in arrays:
+            full = f"{name}.{k}" if name else k
+            for item in v:
+                emit(item, full, header=f"\n[[{full}]]")
 
     emit(data, "")
     return "\n".join(out).lstrip("\n") + "\n"

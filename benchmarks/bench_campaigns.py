@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 
 from bayesaero.campaign import Noise, load_campaign, write_campaign  # noqa: E402
 from bayesaero.simulate import load_plan, simulate  # noqa: E402
-from bayesaero.tomlfile import write_text_atomic  # noqa: E402
+from bayesaero.tomlfile import dumps, write_text_atomic  # noqa: E402
 from bayesaero.vehicle import MODELS_DIR  # noqa: E402
 
 #: Issue 12's targets for every campaign.
@@ -141,37 +141,6 @@ CAMPAIGNS = (
 # ---------------------------------------------------------------------------------------
 # Building the campaign folders
 # ---------------------------------------------------------------------------------------
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else str(v)
-
-
-def _toml(doc: dict) -> str:
-    """TOML text of a document of scalars, tables, one level of sub-tables and arrays of tables."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in doc.items() if not isinstance(v, dict) and not _tables(v)]
-    for key, v in doc.items():
-        if isinstance(v, dict):
-            flat = {k: x for k, x in v.items() if not isinstance(x, dict)}
-            if flat or not v:
-                lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(x)}" for k, x in flat.items()]
-            for sub, table in v.items():
-                if isinstance(table, dict):
-                    lines += ["", f"[{key}.{sub}]"] + [f"{k} = {_toml_value(x)}" for k, x in table.items()]
-        elif _tables(v):
-            for table in v:
-                lines += ["", f"[[{key}]]"] + [f"{k} = {_toml_value(x)}" for k, x in table.items()]
-    return "\n".join(lines) + "\n"
-
-
-def _tables(v) -> bool:
-    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
-
-
 def scaled_vehicle(base: str, calibre_m: float, name: str) -> dict:
     """The built-in vehicle ``base`` scaled geometrically to ``calibre_m`` (its tables unchanged)."""
     doc = tomllib.loads((MODELS_DIR / base / "vehicle.toml").read_text())
@@ -195,11 +164,11 @@ def build(c: BenchCampaign, folder: Path) -> Path:
     vehicle_name = c.name.replace("-", "_")
     vehicle_dir = folder / vehicle_name
     vehicle_dir.mkdir(parents=True, exist_ok=True)
-    (vehicle_dir / "vehicle.toml").write_text(_toml(scaled_vehicle(c.base, c.calibre_m, vehicle_name)))
+    (vehicle_dir / "vehicle.toml").write_text(dumps(scaled_vehicle(c.base, c.calibre_m, vehicle_name)))
     base = tomllib.loads((MODELS_DIR / c.base / "plans" / "thesis.toml").read_text())
     plan = {"name": c.name, "vehicle": vehicle_name, "atmosphere": base["atmosphere"],
             "earth_field": base["earth_field"], "coefficients": c.truth, "trials": list(c.trials)}
-    (folder / "plan.toml").write_text(_toml(plan))
+    (folder / "plan.toml").write_text(dumps(plan))
     campaign = simulate(load_plan(folder / "plan.toml"), seed=c.seed)
     trials = dict(campaign.trials)
     for tid in c.noise_estimated:

@@ -17,8 +17,9 @@ identifiability report flags (contraction, power scaling), instead of being held
 nominal value that may be wrong and biasing the weights correlated with it. ``free`` (a
 list) samples some and holds the others at ``fixed`` or their start value. What it costs,
 on the built-in Basic Finner campaign (seed 0, 2 x 1000 after 1000, fit included): the 14
-Mach terms alone 643 s, all 24 weights 906 s (tree depth 3.9 instead of 3; docs/BAYES.md,
-"Results", for the divergences this brought and the low-rank adaptation that removes them).
+Mach terms alone 643 s, all 24 weights 906 s (tree depth 3.9 instead of 3), with 3.75 %
+divergent transitions that the undetermined ``sin^4`` drag weight brings (docs/BAYES.md,
+"Results"; not removed yet).
 
 Noise. When a trial's noise is known (``trial.noise``, simulated or from the range's
 sensor calibration) and ``noise="auto"``, it is fixed; otherwise (or with

@@ -220,9 +220,8 @@ class MultipleFit:
         self.launch_direction_sd_deg = launch_direction_sd_deg
         self.consider = consider
 
-    def _check(self, campaign: Campaign) -> list[str]:
+    def _check(self, campaign: Campaign, selection: list[str] | str) -> list[str]:
         vehicle = campaign.vehicle
-        selection = self._selection(vehicle)
         if selection == "determined":
             names = list(vehicle.aero.parameter_names)  # the candidates; chosen once the single fits are known
         else:
@@ -258,7 +257,8 @@ class MultipleFit:
 
     def fit(self, campaign: Campaign) -> "MultipleFit":
         """Fit the campaign; returns self."""
-        free = self._check(campaign)
+        selection = self._selection(campaign.vehicle)
+        free = self._check(campaign, selection)
         vehicle = campaign.vehicle
         envelope = dict(vehicle.envelopes) if self.envelope else {}
         single = self.single if self.single is not None else SingleFit(solver=self.solver,
@@ -271,7 +271,7 @@ class MultipleFit:
         aero = vehicle.aero
         launch = ({tid: LaunchDirection.of_trial(campaign.trials[tid], self.launch_direction_sd_deg) for tid in campaign.trials}
                   if self.launch_direction_sd_deg else {})
-        determined = self._selection(vehicle) == "determined"
+        determined = selection == "determined"
         consider = self.consider if self.consider is not None else ("auto" if determined else None)
         prior = aero_prior(campaign) if consider == "auto" else consider
         self.determined_ = None
@@ -344,16 +344,15 @@ class MultipleFit:
             k = problem.n_information_rows
             held_problem = OutputError(sel.data, fitted, held_weights, x0_fit, x0_free=(), launch=launch)
             J_held = held_problem.evaluate(held_problem.pack(), raise_on_failure=True).jacobian[:k]
-            J_fitted = m.evaluation.jacobian[:k]
-            J_fitted = J_fitted.toarray() if hasattr(J_fitted, "toarray") else J_fitted  # sparse=True: CSR
-            base_unc, sd_noise = with_consider(base_unc, J_fitted, J_held,
+            base_unc, sd_noise = with_consider(base_unc, m.evaluation.jacobian[:k], J_held,
                                                prior.subset(tuple(held_weights)).cov, held_weights)
             self.sd_noise_ = {n: (float(v) if np.isfinite(v) else None) for n, v in zip(base_unc.names, sd_noise)
                               if n in aero.parameter_names}
-        unc = with_held(base_unc, sel.held, all_names, dict(zip(aero.parameter_names, vals)))
+        held_values = dict(zip(aero.parameter_names, vals))
         # Linearised estimates made at the optimum (the radar clock offsets) need (J^T J)^-1.
-        self.noise_uncertainty_ = (unc if base_unc is sel.uncertainty
-                                   else with_held(sel.uncertainty, sel.held, all_names, dict(zip(aero.parameter_names, vals))))
+        self.noise_uncertainty_ = with_held(sel.uncertainty, sel.held, all_names, held_values)
+        unc = (self.noise_uncertainty_ if base_unc is sel.uncertainty
+               else with_held(base_unc, sel.held, all_names, held_values))
         ev = problem.evaluate(m.theta, sensitivities=False, state_time={d.trial_id: state_grid(d.case) for d in sel.data})
         self.parameters_ = list(free)
         self.aero_ = fitted

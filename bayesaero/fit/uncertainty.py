@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -143,7 +143,7 @@ def cramer_rao(J: np.ndarray, names: Sequence[str], estimate: np.ndarray, magnit
     -------
     Uncertainty
     """
-    J = J.toarray() if hasattr(J, "toarray") else np.asarray(J, float)  # scipy.sparse from a sparse problem
+    J = _dense(J)
     names = tuple(names)
     n = len(names)
     mag = np.asarray(magnitude, float)
@@ -281,6 +281,11 @@ def with_held(unc: Uncertainty, held: Mapping[str, str], names: Sequence[str], h
                        unc.chi2, unc.dof, note)
 
 
+def _dense(J: Any) -> np.ndarray:
+    """A Jacobian as a dense array (``scipy.sparse`` from a block-sparse problem)."""
+    return J.toarray() if hasattr(J, "toarray") else np.asarray(J, float)
+
+
 def with_consider(unc: Uncertainty, J_fitted: np.ndarray, J_held: np.ndarray, held_cov: np.ndarray,
                   held_names: Sequence[str]) -> tuple[Uncertainty, np.ndarray]:
     """The bounds ``unc`` widened by the uncertainty of weights held at assumed values (a consider covariance).
@@ -296,7 +301,7 @@ def with_consider(unc: Uncertainty, J_fitted: np.ndarray, J_held: np.ndarray, he
     ----------
     unc : Uncertainty
         Cramer-Rao bounds over ``unc.names`` (fitted weights and initial states).
-    J_fitted : ndarray (m, n)
+    J_fitted : ndarray or scipy.sparse matrix (m, n)
         Weighted Jacobian of the information rows in the columns ``unc.names``.
     J_held : ndarray (m, h)
         The same rows against the held weights.
@@ -314,7 +319,7 @@ def with_consider(unc: Uncertainty, J_fitted: np.ndarray, J_held: np.ndarray, he
     keep = np.where(np.isfinite(np.diag(cov)))[0]
     if keep.size and len(held_names):
         C = cov[np.ix_(keep, keep)]
-        S = C @ (np.asarray(J_fitted, float)[:, keep].T @ np.asarray(J_held, float))
+        S = C @ (_dense(J_fitted)[:, keep].T @ _dense(J_held))
         cov[np.ix_(keep, keep)] = C + S @ np.asarray(held_cov, float) @ S.T
     sd = np.sqrt(np.diag(cov))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -185,3 +185,18 @@ def test_refuses_a_campaign_without_trials(tmp_path: Path) -> None:
     c = dataclasses.replace(rich_campaign(), trials={})
     with pytest.raises(InputError, match="no trials"):
         write_campaign(c, tmp_path / "out")
+
+
+def test_toml_dumps_writes_arrays_of_tables_that_read_back_equal():
+    """A list of mappings is an array of tables (a plan's ``[[trials]]``), sub-tables of an
+    element included; lists of scalars stay inline arrays."""
+    import tomllib
+
+    from bayesaero.tomlfile import dumps
+
+    doc = {"name": "p", "coefficients": {"CD": {"CD3": 4.5}},
+           "trials": [{"id": "a", "mach0": 2.0, "gain": [1.0, 2.0, 3.0], "noise": {"radar_m_s": 0.3}},
+                      {"id": "b", "mach0": 1.5, "dropouts_s": [[0.1, 0.2]]}]}
+    text = dumps(doc)
+    assert text.count("[[trials]]") == 2 and "[trials.noise]" in text
+    assert tomllib.loads(text) == doc

@@ -176,6 +176,11 @@ def _progress_printer(args: argparse.Namespace):
     return lambda line: print(line, file=sys.stderr, flush=True)
 
 
+def _given(**kwargs):
+    """The keyword arguments that were given (not None): the others keep the callee's default."""
+    return {k: v for k, v in kwargs.items() if v is not None}
+
+
 def cmd_sample(args: argparse.Namespace) -> int:
     from .pipeline import run_sample
 
@@ -183,7 +188,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
     settings = {"campaign": Path(args.campaign), "draws": args.draws, "tune": args.tune, "chains": args.chains,
                 "seed": args.seed, "sampler": args.sampler, "init": None if args.init is None else Path(args.init),
                 "likelihood": args.likelihood, "parameters": free, "predictive": args.predictive,
-                "adaptation": args.adaptation}
+                "adaptation": args.adaptation, "target_accept": args.target_accept}
     command = _command(args)
     campaign = _load(args.campaign)  # bad input is refused before --out is touched
     if isinstance(free, list):
@@ -199,7 +204,8 @@ def cmd_sample(args: argparse.Namespace) -> int:
                       lambda: run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains,
                                          seed=args.seed, sampler=args.sampler, init=args.init,
                                          likelihood=args.likelihood, free=free, predictive=args.predictive,
-                                         cores=args.cores, adaptation=args.adaptation, command=command,
+                                         cores=args.cores, adaptation=args.adaptation,
+                                         command=command, **_given(target_accept=args.target_accept),
                                          progress=_progress_printer(args), progress_every_s=args.progress_every))
     print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s",
                                                           "resumed_chains")}))
@@ -440,6 +446,11 @@ def _number(text: str, what: str, ok) -> float:
 def nonnegative_float(text: str) -> float:
     """A finite number >= 0 (--progress-every, seconds)."""
     return _number(text, "a finite number >= 0", lambda v: v >= 0.0)
+
+
+def acceptance(text: str) -> float:
+    """A NUTS target acceptance: a number strictly between 0 and 1 (--target-accept)."""
+    return _number(text, "a number between 0 and 1 (exclusive)", lambda v: 0.0 < v < 1.0)
 
 
 def gamma_bound(text: str) -> float:
@@ -700,6 +711,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="nutpie mass-matrix adaptation; low_rank (the default) also learns correlations the "
                         "whitening leaves (docs/BAYES.md: on the built-in Basic Finner campaign, every weight "
                         "sampled, min ESS bulk 461 instead of 321 with diag)")
+    p.add_argument("--target-accept", dest="target_accept", type=acceptance, default=None, metavar="A",
+                   help="NUTS target acceptance (default 0.9, bayesaero.bayes.sample.TARGET_ACCEPT); raise it (0.95) when the diagnostics report "
+                        "divergent transitions: smaller steps, longer trajectories")
     p.add_argument("--likelihood", choices=["normal", "student_t"], default="normal",
                    help="student_t is robust to outliers such as sky-screen spikes")
     p.add_argument("--parameters", type=name_list, help="comma-separated free aerodynamic weights, or 'all' (the default: every weight "

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from bayesaero.bayes import build_model
+from bayesaero.bayes.sample import TARGET_ACCEPT
 from bayesaero.bayes.summary import truth_coverage
 from bayesaero.engine import RK4, loglik
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
@@ -129,7 +130,7 @@ def main() -> None:
     ap.add_argument("--space-probe", dest="space_probe", default=None, metavar="DIR",
                     help="sample the built-in space-probe campaign into DIR (or analyse DIR if it holds a posterior)")
     ap.add_argument("--adaptation", default="low_rank", choices=["low_rank", "diag"], help="nutpie mass-matrix adaptation")
-    ap.add_argument("--target-accept", dest="target_accept", type=float, default=None)
+    ap.add_argument("--target-accept", dest="target_accept", type=float, default=TARGET_ACCEPT)
     ap.add_argument("--single-process", dest="chain_processes", action="store_false",
                     help="both chains in one nutpie process (nutpie then uses one worker thread here)")
     ap.add_argument("--campaign-seed", dest="campaign_seed", type=int, default=0,

@@ -18,8 +18,11 @@ nominal value that may be wrong and biasing the weights correlated with it. ``fr
 list) samples some and holds the others at ``fixed`` or their start value. What it costs,
 on the built-in Basic Finner campaign (seed 0, 2 x 1000 after 1000, fit included): the 14
 Mach terms alone 643 s, all 24 weights 906 s (tree depth 3.9 instead of 3), with 3.75 %
-divergent transitions that the undetermined ``sin^4`` drag weight brings (docs/BAYES.md,
-"Results"; not removed yet).
+divergent transitions at target acceptance 0.8 that the weakly determined ``sin^4`` drag
+weight brings: it makes a curved ridge with the yaw of the large-yaw trial, which the
+smaller steps of the sampler's default target acceptance (0.9,
+:data:`~bayesaero.bayes.sample.TARGET_ACCEPT`) cross without diverging (docs/BAYES.md,
+"Results").
 
 Noise. When a trial's noise is known (``trial.noise``, simulated or from the range's
 sensor calibration) and ``noise="auto"``, it is fixed; otherwise (or with

@@ -68,6 +68,17 @@ def _as_tree(res) -> xr.DataTree:
 
 _FORKED: dict[str, Any] = {}
 
+#: NUTS target acceptance. Every weight sampled, a weakly determined sin^4 drag weight
+#: (CD4) couples with the yaw of the large-yaw trial: the radar's information on that yaw
+#: grows with CD4, so the posterior is narrow across a curved ridge (in the posterior's own
+#: whitened coordinates the largest curvature is 36-89 from draw to draw, the others 3-8,
+#: measured on the built-in Basic Finner campaign). At the samplers' 0.8 the step (0.36)
+#: is past the leapfrog's stability limit there (2 / sqrt(89) = 0.21 in those units):
+#: 75 divergent transitions of 2000. 0.9: step 0.25, 11 of 2000 (0.55 %), 887 s at
+#: 1000 + 1000 (1017 s at 0.8). 0.95 at 500 + 500: step 0.19, none, but 832 s where 0.9
+#: took 547 s, which would put the benchmark campaigns past 15 minutes.
+TARGET_ACCEPT = 0.9
+
 #: Settings a chain checkpoint must share with the run that reuses it.
 CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "adaptation", "target_accept", "fingerprint")
 
@@ -252,7 +263,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
            cores: int | None = None, progress: Callable[[str], None] | None = None, progress_every_s: float = 15.0,
            prior_draws: int = 500,
            chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
-           provenance: Mapping[str, Any] | None = None, adaptation: str = "low_rank", target_accept: float | None = None,
+           provenance: Mapping[str, Any] | None = None, adaptation: str = "low_rank", target_accept: float = TARGET_ACCEPT,
            **model_kwargs: Any) -> xr.DataTree:
     """Sample the posterior of a campaign.
 
@@ -293,10 +304,11 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
         is the default since every weight is sampled (issue 12): it mixes better (min ESS
         bulk 461 against 321 on the built-in Basic Finner campaign, 589 against 267 on a
         4-trial 40 mm finner campaign, 2 x 1000 after 1000), though neither removes the
-        divergences the sin^4 drag weight brings (docs/BAYES.md, "Results").
-    target_accept : float, optional
-        NUTS target acceptance (default the sampler's, 0.8); higher means smaller steps
-        and fewer divergences.
+        divergences the sin^4 drag weight brings: the smaller steps of ``target_accept``
+        do (docs/BAYES.md, "Results").
+    target_accept : float
+        NUTS target acceptance (default :data:`TARGET_ACCEPT`, 0.9; the samplers' own
+        default is 0.8); higher means smaller steps and fewer divergences.
     **model_kwargs
         Passed to :func:`build_model` (``free``, ``fixed``, ``likelihood``, ``hierarchical`` ...).
 
@@ -321,7 +333,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=False,
                   compute_convergence_checks=False)
     nuts = ({"adaptation": adaptation} if sampler == "nutpie" and adaptation != "diag" else {}) | (
-        {"target_accept": float(target_accept)} if target_accept is not None else {})
+        {"target_accept": float(target_accept)})
     if nuts:
         kwargs["nuts"] = nuts
     bar = SamplingProgress(chains, draws + tune)

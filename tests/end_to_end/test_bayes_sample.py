@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from bayesaero.bayes.sample import sample
+from bayesaero.bayes.sample import TARGET_ACCEPT, sample
 from bayesaero.simulate import builtin_plan_path, load_plan, simulate
 
 #: Long end-to-end runs (posteriors, the demo): `make test` runs them, `make test-fast` does not.
@@ -147,6 +147,7 @@ def test_convergence_verdict_and_provenance_are_written(run):
     assert isinstance(diag["converged"], bool) and est["converged"] == diag["converged"]
     assert diag["converged"] == (not diag["problems"])
     assert diag["settings"]["draws"] == 200 and diag["settings"]["chains"] == 2
+    assert diag["settings"]["target_accept"] == TARGET_ACCEPT == 0.9  # the default the sampler was given
     ident = json.loads((out / "posterior_identifiability.json").read_text())
     assert ident["names"] == FREE and np.allclose(np.diag(ident["correlation"]), 1.0)
 

@@ -214,7 +214,9 @@ NUMERIC_OPTIONS: dict[str, tuple[list[str], Callable[[str], bool]]] = {
     "--predictive": (["sample", "C"], lambda t: (v := _int_or_none(t)) is not None and v >= 0),
     "--seed": (["simulate", "--builtin", "space-probe"], lambda t: (v := _int_or_none(t)) is not None and 0 <= v <= MAX_SEED),
     "--gamma-max": (["identifiability", "C"], lambda t: (v := _float_or_none(t)) is not None and math.isfinite(v) and v >= 1),
+    "--target-accept": (["sample", "C"], lambda t: (v := _float_or_none(t)) is not None and 0 < v < 1),
 }
+FLOAT_OPTIONS = ("--gamma-max", "--target-accept")
 
 VALUE_TEXT = st.one_of(
     st.integers(-10**12, 10**12).map(str),
@@ -233,7 +235,7 @@ def test_numeric_options_accept_exactly_the_valid_values(root: Path, capsys, opt
     argv = [str(root / "camp") if a == "C" else a for a in prefix] + ["--out", str(root / "o"), f"{option}={text}"]
     if valid(text):
         args = build_parser().parse_args(argv)
-        assert getattr(args, option[2:].replace("-", "_")) == (float(text) if option == "--gamma-max" else int(text))
+        assert getattr(args, option[2:].replace("-", "_")) == (float(text) if option in FLOAT_OPTIONS else int(text))
     else:
         assert_refused(capsys, argv, f"argument {option}", "must be")
 

@@ -246,6 +246,7 @@ def run_one(c: BenchCampaign, folder: Path, *, fit_only: bool, draws: int, tune:
         "converged": diag.get("converged"), "problems": diag.get("problems", []), "wall_s": round(post_wall, 1),
         "sampling_wall_s": diag.get("wall_time_s"), "max_rhat": diag.get("max_rhat"),
         "min_ess_bulk": diag.get("min_ess_bulk"), "min_ess_tail": diag.get("min_ess_tail"),
+        "settings": {k: diag.get("settings", {}).get(k) for k in ("adaptation", "target_accept")},
         "divergences": diag.get("divergences"), "divergence_fraction": (diag.get("divergences") or 0) / n_draws,
         "n_sampled": len(pz), "worst": worst, "max_abs_z": worst_z,
         "n_outside_3sd": sum(1 for r in pz.values() if r["z"] is not None and abs(r["z"]) > 3.0), "weights": pz}

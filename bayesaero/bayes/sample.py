@@ -332,10 +332,8 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     t_start = time.perf_counter()
     kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=False,
                   compute_convergence_checks=False)
-    nuts = ({"adaptation": adaptation} if sampler == "nutpie" and adaptation != "diag" else {}) | (
-        {"target_accept": float(target_accept)})
-    if nuts:
-        kwargs["nuts"] = nuts
+    kwargs["nuts"] = {"target_accept": float(target_accept)} | (
+        {"adaptation": adaptation} if sampler == "nutpie" and adaptation != "diag" else {})
     bar = SamplingProgress(chains, draws + tune)
     with ProgressReporter(bar, progress, progress_every_s):
         tree, resumed = _sample_chains(cm.pymc_model, kwargs, chains, seed, n_cores, processes=chain_processes,

@@ -266,7 +266,10 @@ def _met(r: dict) -> dict:
 
 
 def markdown_table(doc: dict) -> str:
-    """The table of docs/BAYES.md from a ``campaigns.json`` document (``--table``)."""
+    """The table of docs/BAYES.md from a ``campaigns.json`` document (``--table``).
+
+    ESS is rounded down, as the target is judged: 399.5 shows as 399, never as 400.
+    """
     rows = ["| campaign | fit of the Mach terms (before): max \\|z\\| | default fit: weights, held, max \\|z\\| | "
             "posterior: weights, max \\|z\\| | R-hat | min ESS bulk | divergences | wall (fit + posterior) |",
             "|---|---|---|---|---|---|---|---|"]
@@ -285,7 +288,7 @@ def markdown_table(doc: dict) -> str:
             rows.append(f"| {c.name} | {old} | {fit} | not run | | | | |")
             continue
         rows.append(f"| {c.name} | {old} | {fit} | {p['n_sampled']}, {p['max_abs_z']:.2f} ({p['worst']}) | "
-                    f"{p['max_rhat']:.4f} | {p['min_ess_bulk']:.0f} | {p['divergences']} "
+                    f"{p['max_rhat']:.4f} | {math.floor(p['min_ess_bulk'])} | {p['divergences']} "
                     f"({100 * p['divergence_fraction']:.2f} %) | {f['wall_s'] + p['wall_s']:.0f} s |")
     return "\n".join(rows)
 

@@ -80,8 +80,9 @@ if TYPE_CHECKING:
 #: when a change of this module changes the density, so that no chain of the old model is
 #: resumed. 2: the pooling scale integrated out (Student-t deviations). 3: the pooling
 #: scale's prior relative to the nominal weight (it followed the start point, so the
-#: prior moved with the data); ``x0_priors`` may be given.
-MODEL_REVISION = 3
+#: prior moved with the data); ``x0_priors`` may be given. 4: the default prior of the
+#: sin^4 weights a quarter as wide (``problem.priors.TERM_WIDTH_FACTOR``).
+MODEL_REVISION = 4
 
 #: Coefficient weights that get per-model deviations in the hierarchy.
 HIERARCHICAL_PARAMETERS: tuple[str, ...] = ("Cma0", "Cmq0")

@@ -15,10 +15,11 @@ regularizer of the directions the curve does not inform.
 Default widths (:func:`default_aero_prior`): each weight may on its own move its
 coefficient by ``relative_width`` (50 %) of the coefficient's largest nominal magnitude
 over the flight envelope, at the envelope point where its term is largest:
-``sd_k = relative_width * max|C| / max|phi_k|``. Terms that the envelope hardly excites
-(``sin^4`` at small alpha_t) therefore get wide priors — weakly informative, and
-reported as prior-dominated by :mod:`bayesaero.bayes.posterior` when the data do not
-constrain them.
+``sd_k = relative_width * max|C| / max|phi_k|``; the ``sin^4`` term, the second order
+of the series in ``sin^2(alpha_t)``, gets a quarter of that (:data:`TERM_WIDTH_FACTOR`).
+Terms that the envelope hardly excites (``sin^4`` at small alpha_t) still get wide
+priors — weakly informative, and reported as prior-dominated by
+:mod:`bayesaero.bayes.posterior` when the data do not constrain them.
 
 c.g. transfer: the engine moves the static moment of every trial to its own c.g. with
 that trial's CN = CD + CLa (MODEL.md, ``Cma(cg2) = Cma(cg1) + CNa (Xcg2 - Xcg1)/d``), so
@@ -38,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from ..aero import COEFFICIENTS, AeroDescription
+from ..aero import COEFFICIENTS, AeroDescription, split_parameter_name
 from ..vehicle import PRIORS_FILE, Vehicle, vehicle_folder
 
 
@@ -107,8 +108,22 @@ def coefficient_design(aero: AeroDescription, coefficient: str, mach: Any, alpha
     return aero.design(coefficient, mach, alpha_t)
 
 
+#: Width of a term's default prior relative to ``relative_width``, by term (others 1).
+#: The ``sin^4`` term is the correction to the ``sin^2`` one in the series in
+#: ``sin^2(alpha_t)``, so it may move its coefficient by a quarter of what the first order
+#: may. Why (issue 12, measured): with the full width (``CD4`` sd 108, ``Cmq4`` 4.6e4 on a
+#: 20 mm finner), the four sin^4 weights are prior-dominated along ridges whose curvature
+#: in the trials' yaw states changes several-fold along them (top Hessian eigenvalue 137 to
+#: 894 from draw to draw, in the draws' own whitened coordinates), so NUTS needs small
+#: steps and deep trees. On that campaign (finner20, 200 + 200 draws, two chains) the
+#: quarter width took tree depth 5.0 -> 4.2, step 0.17 -> 0.23 and 5 -> 0 divergences, as
+#: holding the four weights did (4.0, 0.27). Every truth of the benchmark campaigns lies
+#: within 0.2 sd of its nominal sin^4 weight at this width.
+TERM_WIDTH_FACTOR: Mapping[str, float] = {"4": 0.25}
+
+
 def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relative_width: float = 0.5,
-                       floor: float = 1e-3) -> AeroPrior:
+                       floor: float = 1e-3, term_width_factor: Mapping[str, float] = TERM_WIDTH_FACTOR) -> AeroPrior:
     """Independent normal priors around the nominal weights (widths: module docstring).
 
     Parameters
@@ -117,10 +132,13 @@ def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relat
         Fraction of the coefficient's largest nominal magnitude one weight may shift it by.
     floor : float
         Smallest coefficient magnitude used (coefficients that are nominally zero).
+    term_width_factor : mapping
+        Term (``"4"``) -> factor on ``relative_width`` (:data:`TERM_WIDTH_FACTOR`).
     """
     m, a = envelope.grid()
     names = aero.parameter_names
     sd = np.zeros(len(names))
+    sources = {n: f"nominal, {relative_width:.0%} of max|C| over the envelope" for n in names}
     for c in COEFFICIENTS:
         if c not in aero.tables:
             continue
@@ -128,9 +146,10 @@ def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relat
         scale = max(np.abs(G @ aero.vector).max(), floor)
         for j, n in enumerate(names):
             if G[:, j].any():
-                sd[j] = relative_width * scale / max(np.abs(G[:, j]).max(), 1e-6)
-    return AeroPrior(names, aero.vector.copy(), np.diag(sd**2),
-                     {n: f"nominal, {relative_width:.0%} of max|C| over the envelope" for n in names})
+                width = relative_width * term_width_factor.get(split_parameter_name(n)[1], 1.0)
+                sd[j] = width * scale / max(np.abs(G[:, j]).max(), 1e-6)
+                sources[n] = f"nominal, {width:.1%} of max|C| over the envelope".replace(".0%", "%")
+    return AeroPrior(names, aero.vector.copy(), np.diag(sd**2), sources)
 
 
 def transfer_cma_to_reference(value: np.ndarray, mach: np.ndarray, aero: AeroDescription, xcg_m: float,
@@ -336,6 +355,6 @@ def aero_prior(campaign, *, priors: str | Path | Mapping[str, Any] | None = "aut
     return prior
 
 
-__all__ = ["CURVE_KEYS", "CURVE_MIN_RELATIVE_WIDTH", "CURVE_UNCORRELATED_FRACTION", "AeroPrior", "FlightEnvelope",
-           "aero_prior", "coefficient_design", "curve_prior", "default_aero_prior", "load_prior_tables", "prior_file",
-           "transfer_cma_to_reference"]
+__all__ = ["CURVE_KEYS", "CURVE_MIN_RELATIVE_WIDTH", "CURVE_UNCORRELATED_FRACTION", "TERM_WIDTH_FACTOR", "AeroPrior",
+           "FlightEnvelope", "aero_prior", "coefficient_design", "curve_prior", "default_aero_prior", "load_prior_tables",
+           "prior_file", "transfer_cma_to_reference"]

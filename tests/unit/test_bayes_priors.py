@@ -10,6 +10,25 @@ from bayesaero.bayes.priors import (FlightEnvelope, coefficient_design, curve_pr
 from bayesaero.vehicle import load_vehicle
 
 
+def test_default_widths_follow_the_envelope_and_the_sin4_term_gets_a_quarter():
+    """sd_k = relative_width * max|C| / max|phi_k| over the envelope grid; the sin^4 term a quarter of it."""
+    v = load_vehicle("basic_finner")
+    env = FlightEnvelope(1.5, 2.7)
+    prior = default_aero_prior(v.aero, env)
+    m, a = env.grid()
+    for c in ("CD", "Cma", "Cmq"):
+        G = coefficient_design(v.aero, c, m, a)
+        scale = np.abs(G @ v.aero.vector).max()
+        for term, factor in (("3", 1.0), ("4", 0.25)):
+            j = prior.names.index(f"{c}{term}")
+            assert prior.sd[j] == pytest.approx(0.5 * factor * scale / np.abs(G[:, j]).max(), rel=1e-12)
+    assert prior.sources["Cmq4"] == "nominal, 12.5% of max|C| over the envelope"
+    assert prior.sources["Cmq3"] == "nominal, 50% of max|C| over the envelope"
+    even = default_aero_prior(v.aero, env, term_width_factor={})
+    j3, j4 = prior.names.index("CD3"), prior.names.index("CD4")
+    assert even.sd[j4] == pytest.approx(4.0 * prior.sd[j4]) and even.sd[j3] == prior.sd[j3]
+
+
 def test_curve_prior_recovers_a_polynomial_curve_and_narrows():
     v = load_vehicle("basic_finner")
     env = FlightEnvelope(1.5, 2.7)

@@ -35,7 +35,7 @@ def run_demo(out: str | Path, seed: int = 0, command: str | None = None, *, draw
 
     ``command`` (default ``"bayesaero demo --seed SEED"``) is recorded with the seed in
     every result's provenance. ``draws``, ``tune``: NUTS draws and tuning steps per chain
-    of the posterior (the defaults, every weight sampled, take about 15 min on 2 cores: 887 s measured). ``progress`` receives the
+    of the posterior (the defaults, every weight sampled, take about 16 min on 2 cores: 958 s measured). ``progress`` receives the
     sampler's progress lines (:mod:`bayesaero.bayes.progress`) while the chains run.
     """
     from .report import write_flight_report

@@ -76,7 +76,9 @@ _FORKED: dict[str, Any] = {}
 #: is past the leapfrog's stability limit there (2 / sqrt(89) = 0.21 in those units):
 #: 75 divergent transitions of 2000. 0.9: step 0.25, 11 of 2000 (0.55 %), 887 s at
 #: 1000 + 1000 (1017 s at 0.8). 0.95 at 500 + 500: step 0.19, none, but 832 s where 0.9
-#: took 547 s, which would put the benchmark campaigns past 15 minutes.
+#: took 547 s, which would put the benchmark campaigns past 15 minutes. (All with the
+#: full-width sin^4 prior; with the quarter width since, 0.9 gives 0 of 2000:
+#: problem.priors.TERM_WIDTH_FACTOR.)
 TARGET_ACCEPT = 0.9
 
 #: Settings a chain checkpoint must share with the run that reuses it.

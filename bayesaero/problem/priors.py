@@ -115,10 +115,11 @@ def coefficient_design(aero: AeroDescription, coefficient: str, mach: Any, alpha
 #: 20 mm finner), the four sin^4 weights are prior-dominated along ridges whose curvature
 #: in the trials' yaw states changes several-fold along them (top Hessian eigenvalue 137 to
 #: 894 from draw to draw, in the draws' own whitened coordinates), so NUTS needs small
-#: steps and deep trees. On that campaign (finner20, 200 + 200 draws, two chains) the
-#: quarter width took tree depth 5.0 -> 4.2, step 0.17 -> 0.23 and 5 -> 0 divergences, as
-#: holding the four weights did (4.0, 0.27). Every truth of the benchmark campaigns lies
-#: within 0.2 sd of its nominal sin^4 weight at this width.
+#: steps and deep trees. On that campaign (finner20, two chains; the full width 300 + 200
+#: draws, the others 200 + 200) the quarter width took tree depth 4.9 -> 4.2, step
+#: 0.17 -> 0.23 and divergences 5 -> 0 in 400, as holding the four weights did (4.0, 0.27,
+#: 1). Every truth of the benchmark campaigns lies within 0.2 sd of its nominal sin^4
+#: weight at this width.
 TERM_WIDTH_FACTOR: Mapping[str, float] = {"4": 0.25}
 
 

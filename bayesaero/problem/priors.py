@@ -123,6 +123,11 @@ def coefficient_design(aero: AeroDescription, coefficient: str, mach: Any, alpha
 TERM_WIDTH_FACTOR: Mapping[str, float] = {"4": 0.25}
 
 
+def _default_source(width: float) -> str:
+    """Where a default prior comes from, as the report shows it ("nominal, 12.5% of max|C| ...")."""
+    return f"nominal, {100 * width:g}% of max|C| over the envelope"
+
+
 def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relative_width: float = 0.5,
                        floor: float = 1e-3, term_width_factor: Mapping[str, float] = TERM_WIDTH_FACTOR) -> AeroPrior:
     """Independent normal priors around the nominal weights (widths: module docstring).
@@ -139,7 +144,7 @@ def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relat
     m, a = envelope.grid()
     names = aero.parameter_names
     sd = np.zeros(len(names))
-    sources = {n: f"nominal, {relative_width:.0%} of max|C| over the envelope" for n in names}
+    sources = {n: _default_source(relative_width) for n in names}
     for c in COEFFICIENTS:
         if c not in aero.tables:
             continue
@@ -149,7 +154,7 @@ def default_aero_prior(aero: AeroDescription, envelope: FlightEnvelope, *, relat
             if G[:, j].any():
                 width = relative_width * term_width_factor.get(split_parameter_name(n)[1], 1.0)
                 sd[j] = width * scale / max(np.abs(G[:, j]).max(), 1e-6)
-                sources[n] = f"nominal, {width:.1%} of max|C| over the envelope".replace(".0%", "%")
+                sources[n] = _default_source(width)
     return AeroPrior(names, aero.vector.copy(), np.diag(sd**2), sources)
 
 

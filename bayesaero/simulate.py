@@ -296,7 +296,7 @@ def simulate(plan: Plan, seed: int | None = 0) -> Campaign:
         raw = tp.calibration.frame == "raw"
         case = plan.flight_case(tp, rt, mt)
         # The guard compares with the noise in the output frame.
-        mag_sigma = tp.noise.magnetometer * (np.abs(tp.calibration.matrix).max() if raw else 1.0)
+        mag_sigma = tp.noise.magnetometer * tp.calibration.noise_gain
         sol = solve(case, plan.truth, accuracy="adapt", noise={tp.id: (tp.noise.radar_m_s, mag_sigma)})[tp.id]
         rng = np.random.default_rng([0 if seed is None else seed, i])
         v = sol.velocity + rng.normal(0.0, tp.noise.radar_m_s, rt.shape)

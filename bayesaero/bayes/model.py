@@ -28,7 +28,8 @@ Noise. When a trial's noise is known (``trial.noise``, simulated or from the ran
 sensor calibration) and ``noise="auto"``, it is fixed; otherwise (or with
 ``noise="estimate"``) each trial gets ``sigma_radar`` and one ``sigma_magnetometer``
 (all three channels), HalfNormal with scale twice the known value (or 1 m/s and 5 % of
-|H_E| when unknown).
+|H_E| when unknown, in the magnetometer file's unit: times the sensor gain for a raw
+trial).
 
 Hierarchy (``hierarchical=True`` and at least two mass-property sets): the constant
 terms of Cma and Cmq get a deviation per mass-property set, ``Cma0[model] = Cma0 +
@@ -81,8 +82,9 @@ if TYPE_CHECKING:
 #: resumed. 2: the pooling scale integrated out (Student-t deviations). 3: the pooling
 #: scale's prior relative to the nominal weight (it followed the start point, so the
 #: prior moved with the data); ``x0_priors`` may be given. 4: the default prior of the
-#: sin^4 weights a quarter as wide (``problem.priors.TERM_WIDTH_FACTOR``).
-MODEL_REVISION = 4
+#: sin^4 weights a quarter as wide (``problem.priors.TERM_WIDTH_FACTOR``). 5: a raw
+#: trial's unknown magnetometer noise has its prior in volts (times the sensor gain).
+MODEL_REVISION = 5
 
 #: Coefficient weights that get per-model deviations in the hierarchy.
 HIERARCHICAL_PARAMETERS: tuple[str, ...] = ("Cma0", "Cmq0")
@@ -396,8 +398,11 @@ def build_model(
     # Noise scales.
     known = [t.noise.is_known for t in trial_list]
     estimate_noise = noise == "estimate" or (noise == "auto" and not all(known))
+    # The magnetometer's unknown noise is 5 % of |H_E| in the file's unit: volts for a raw
+    # trial (a prior in field units there held sigma at a third of its true value).
     nominal_sigma = np.array([
-        [t.noise.radar_m_s or 1.0] + [t.noise.magnetometer or 0.05 * float(np.linalg.norm(t.earth_field))] * 3
+        [t.noise.radar_m_s or 1.0]
+        + [t.noise.magnetometer or 0.05 * float(np.linalg.norm(t.earth_field)) * t.magnetometer_calibration.noise_gain] * 3
         for t in trial_list])
     if noise == "fixed" and not all(known):
         raise ValueError("noise='fixed' needs the noise of every trial (trial.noise)")

@@ -198,10 +198,8 @@ def simulate_truth(plan: Plan, truth: Truth, rng: np.random.Generator) -> Campai
     names = plan.vehicle.aero.parameter_names
     trials = {}
     for i, tp in enumerate(plan.trials):
-        raw = tp.calibration.frame == "raw"
         # simulate() scales the magnetometer sd by the raw calibration's gain; truth.sigma is in the file's unit.
-        gain = float(np.abs(tp.calibration.matrix).max()) if raw else 1.0
-        noise = Noise(float(truth.sigma[i, 0]), float(truth.sigma[i, 1]) / gain)
+        noise = Noise(float(truth.sigma[i, 0]), float(truth.sigma[i, 1]) / tp.calibration.noise_gain)
         one = dataclasses.replace(plan, truth=plan.truth.with_values(dict(zip(names, truth.per_trial[i]))),
                                   trials=(dataclasses.replace(tp, x0=np.asarray(truth.x0[i], float), noise=noise),))
         trials[tp.id] = simulate(one, seed=int(rng.integers(0, 2**31 - 1))).trials[tp.id]

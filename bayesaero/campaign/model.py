@@ -193,6 +193,12 @@ class MagnetometerCalibration(_ArrayEquality):
         return np.diag(self.gain) @ self.misalignment
 
     @property
+    def noise_gain(self) -> float:
+        """Factor from a body-axis field noise to the file's unit: 1 in the body frame, the
+        largest entry of ``|S D|`` in the raw one (volts per field unit)."""
+        return 1.0 if self.frame == "body" else float(np.abs(self.matrix).max())
+
+    @property
     def is_identity(self) -> bool:
         return bool(np.array_equal(self.gain, np.ones(3)) and np.array_equal(self.misalignment, np.eye(3)) and not self.offset.any())
 

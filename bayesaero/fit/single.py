@@ -119,8 +119,7 @@ class TrialFit:
 
 def _sigma_body(trial, sigma: float) -> float:
     """Magnetometer noise in body-axis units (a raw frame scales it by the sensor gain)."""
-    cal = trial.magnetometer_calibration
-    return sigma if cal.frame == "body" else sigma / float(np.abs(cal.matrix).max())
+    return sigma / trial.magnetometer_calibration.noise_gain
 
 
 def resolve_bounds(names: Sequence[str], start: np.ndarray, user: Mapping[str, tuple[float, float]] | None,

@@ -293,7 +293,6 @@ def simulate(plan: Plan, seed: int | None = 0) -> Campaign:
         rt = t0 + np.arange(int(round(tp.duration_s * tp.radar_rate_hz)) + 1) / tp.radar_rate_hz
         mt = t0 + np.arange(int(round(tp.duration_s * tp.magnetometer_rate_hz)) + 1) / tp.magnetometer_rate_hz
         model = plan.vehicle.models[tp.model]
-        raw = tp.calibration.frame == "raw"
         case = plan.flight_case(tp, rt, mt)
         # The guard compares with the noise in the output frame.
         mag_sigma = tp.noise.magnetometer * tp.calibration.noise_gain

@@ -51,6 +51,7 @@ def test_raw_trial_noise_prior_is_in_volts(raw_campaign):
     assert simulated.magnetometer < 2.0 * cm.nominal_sigma[0, 1]
 
 
+@pytest.mark.slow
 def test_raw_trial_noise_is_recovered(raw_campaign):
     camp, simulated = raw_campaign
     cm = build_model(camp, free=["CD0", "Cma0"])

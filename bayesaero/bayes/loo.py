@@ -160,16 +160,18 @@ def held_out_noise(campaign_model: CampaignModel, post: xr.Dataset, trial: Trial
     """Radar (m/s) and magnetometer noise sd of the held-out trial at draws ``idx``.
 
     The trial's own ``[noise]`` when it gives both; else the mean over the model's trials
-    in each draw (the output frame of a raw magnetometer is the trial's own: its given
-    value then wins).
+    in each draw, the magnetometer's in body-axis field units (each trial's divided by its
+    sensor gain) and then in the held-out trial's unit: a raw trial reads volts, some
+    2e4 times its field noise, so a plain mean over frames is meaningless.
     """
     n = idx.size
     if trial.noise.is_known:
         return (np.full(n, float(trial.noise.radar_m_s)), np.full(n, float(trial.noise.magnetometer)),
                 "the trial's [noise]")
     sr, sm = noise_scales(campaign_model, post)
+    gains = np.array([td.case.noise_gain for td in campaign_model.trials])
     sr = sr.reshape(-1, sr.shape[-1]).mean(axis=-1)[idx]
-    sm = sm.reshape(-1, sm.shape[-1]).mean(axis=-1)[idx]
+    sm = (sm.reshape(-1, sm.shape[-1]) / gains).mean(axis=-1)[idx] * trial.magnetometer_calibration.noise_gain
     if trial.noise.radar_m_s is not None:
         sr = np.full(n, float(trial.noise.radar_m_s))
     if trial.noise.magnetometer is not None:

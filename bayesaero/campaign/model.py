@@ -158,6 +158,12 @@ class Launch:
     free_flight_from_s: float = 0.0
 
 
+def sensor_noise_gain(frame: str, matrix: Any) -> float:
+    """Factor from a body-axis field noise to a magnetometer file's unit: 1 in the body
+    frame, the largest entry of ``|S D|`` (``matrix``) in the raw one (volts per field unit)."""
+    return 1.0 if frame == "body" else float(np.abs(np.asarray(matrix, float)).max())
+
+
 @dataclass(frozen=True, eq=False)
 class MagnetometerCalibration(_ArrayEquality):
     """Sensor model ``Hm = S D H_body + offset`` (MODEL.md, outputs).
@@ -194,9 +200,8 @@ class MagnetometerCalibration(_ArrayEquality):
 
     @property
     def noise_gain(self) -> float:
-        """Factor from a body-axis field noise to the file's unit: 1 in the body frame, the
-        largest entry of ``|S D|`` in the raw one (volts per field unit)."""
-        return 1.0 if self.frame == "body" else float(np.abs(self.matrix).max())
+        """Factor from a body-axis field noise to the file's unit (:func:`sensor_noise_gain`)."""
+        return sensor_noise_gain(self.frame, self.matrix)
 
     @property
     def is_identity(self) -> bool:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..campaign.model import sensor_noise_gain
 from ..dynamics import INITIAL_STATE_NAMES, FlightConstants
 from ..vehicle import MassProperties, Vehicle
 
@@ -75,6 +76,12 @@ class FlightCase:
     calibration_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     frame: str = "body"
     x0: np.ndarray | None = None
+
+    @property
+    def noise_gain(self) -> float:
+        """Factor from a body-axis field noise to the unit of the magnetometer outputs
+        (:func:`~bayesaero.campaign.model.sensor_noise_gain`)."""
+        return sensor_noise_gain(self.frame, self.calibration_matrix)
 
     @classmethod
     def from_parts(

@@ -97,3 +97,33 @@ def test_a_leave_one_out_folder_alone_makes_its_report_section(tmp_path):
     assert table.rows[0][:2] == ["t1", "disagrees"] and table.rows[2][1:3] == ["failed", "LaplaceError: no mode"]
     infl = next(t for t in report.tables.values() if t.id.endswith("-influence"))
     assert infl.headers == ["left out", "CD0", "Cma0"] and infl.rows[0] == ["t1", 0.1, -5.0]
+
+
+def test_held_out_noise_is_averaged_in_field_units_across_frames():
+    """A held-out trial with no [noise] takes the other trials' mean noise per draw. One of
+    them reads raw volts (gain 2e4): its 2e-3 V is 1e-7 field units, like the body trial's,
+    so a body trial gets 1e-7 and a raw trial of gain 2.1e4 gets 2.1e-3 V (a plain mean of
+    the two, 1e-3, is what the function gave before)."""
+    from types import SimpleNamespace
+
+    import xarray as xr
+
+    from bayesaero.bayes.loo import held_out_noise
+    from bayesaero.campaign.model import MagnetometerCalibration, Noise
+
+    draws = (1, 4, 2)
+    post = xr.Dataset({"sigma_radar": (("chain", "draw", "trial"), np.full(draws, 0.3)),
+                       "sigma_magnetometer": (("chain", "draw", "trial"), np.broadcast_to([1e-7, 2e-3], draws).copy())})
+    cm = SimpleNamespace(sigma=None, trial_ids=("body", "raw"),
+                         trials=(SimpleNamespace(case=SimpleNamespace(noise_gain=1.0)),
+                                 SimpleNamespace(case=SimpleNamespace(noise_gain=2e4))))
+    idx = np.arange(4)
+    body = SimpleNamespace(noise=Noise(None, None), magnetometer_calibration=MagnetometerCalibration())
+    raw = SimpleNamespace(noise=Noise(None, None),
+                          magnetometer_calibration=MagnetometerCalibration("raw", np.array([2.1e4, 2e4, 1.9e4])))
+    sr, sm, how = held_out_noise(cm, post, body, idx)
+    np.testing.assert_allclose(sr, 0.3)
+    np.testing.assert_allclose(sm, 1e-7, rtol=1e-12)
+    assert how == "the other trials' noise in each draw"
+    _, sm, _ = held_out_noise(cm, post, raw, idx)
+    np.testing.assert_allclose(sm, 2.1e-3, rtol=1e-12)

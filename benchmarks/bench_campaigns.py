@@ -268,7 +268,8 @@ def _met(r: dict) -> dict:
 def markdown_table(doc: dict) -> str:
     """The table of docs/BAYES.md from a ``campaigns.json`` document (``--table``).
 
-    ESS is rounded down, as the target is judged: 399.5 shows as 399, never as 400.
+    ESS is rounded down and R-hat up, as the targets are judged: an ESS of 399.5 shows as
+    399, never as 400, and an R-hat of 1.01004 as 1.0101, never as 1.0100.
     """
     rows = ["| campaign | fit of the Mach terms (before): max \\|z\\| | default fit: weights, held, max \\|z\\| | "
             "posterior: weights, max \\|z\\| | R-hat | min ESS bulk | divergences | wall (fit + posterior) |",
@@ -288,7 +289,7 @@ def markdown_table(doc: dict) -> str:
             rows.append(f"| {c.name} | {old} | {fit} | not run | | | | |")
             continue
         rows.append(f"| {c.name} | {old} | {fit} | {p['n_sampled']}, {p['max_abs_z']:.2f} ({p['worst']}) | "
-                    f"{p['max_rhat']:.4f} | {math.floor(p['min_ess_bulk'])} | {p['divergences']} "
+                    f"{math.ceil(p['max_rhat'] * 1e4) / 1e4:.4f} | {math.floor(p['min_ess_bulk'])} | {p['divergences']} "
                     f"({100 * p['divergence_fraction']:.2f} %) | {f['wall_s'] + p['wall_s']:.0f} s |")
     return "\n".join(rows)
 

@@ -38,10 +38,16 @@ def raw_campaign(basic_finner_plan):
     return camp, simulated
 
 
-def test_raw_trial_noise_prior_is_in_volts(raw_campaign):
+@pytest.fixture(scope="module")
+def raw_model(raw_campaign):
+    """The campaign model of ``raw_campaign`` (CD0 and Cma0 free), built once for both tests."""
+    return build_model(raw_campaign[0], free=["CD0", "Cma0"])
+
+
+def test_raw_trial_noise_prior_is_in_volts(raw_campaign, raw_model):
     camp, simulated = raw_campaign
     trial = camp.trials["case1"]
-    cm = build_model(camp, free=["CD0", "Cma0"])
+    cm = raw_model
     gain = trial.magnetometer_calibration.noise_gain
     assert gain == pytest.approx(max(GAIN))
     assert cm.sigma is None
@@ -52,9 +58,8 @@ def test_raw_trial_noise_prior_is_in_volts(raw_campaign):
 
 
 @pytest.mark.slow
-def test_raw_trial_noise_is_recovered(raw_campaign):
-    camp, simulated = raw_campaign
-    cm = build_model(camp, free=["CD0", "Cma0"])
-    post = laplace(cm, draws=200, seed=0)["posterior"]
+def test_raw_trial_noise_is_recovered(raw_campaign, raw_model):
+    _, simulated = raw_campaign
+    post = laplace(raw_model, draws=200, seed=0)["posterior"]
     assert float(post["sigma_magnetometer"].median()) == pytest.approx(simulated.magnetometer, rel=NOISE_REL)
     assert float(post["sigma_radar"].median()) == pytest.approx(simulated.radar_m_s, rel=0.5)

@@ -57,11 +57,9 @@ def pointwise_loglik(campaign_model: CampaignModel, post: xr.Dataset) -> xr.Data
     sr, sm = noise_scales(cm, post)
     sig = np.stack([sr, sm, sm, sm], axis=-1)  # one magnetometer sd for the three axes, as in the model
     ll = np.empty((nc, nd, len(cm.trial_ids)))
-    k = cm.op.kernel
     for c in range(nc):
         for d in range(nd):
-            ll[c, d] = k(np.ascontiguousarray(vals[c, d]), np.ascontiguousarray(x0[c, d]),
-                         np.ascontiguousarray(sig[c, d]))[0]
+            ll[c, d] = cm.op.loglik(vals[c, d], x0[c, d], sig[c, d])
     return xr.DataArray(ll, dims=("chain", "draw", "trial"), coords={"chain": post.chain, "draw": post.draw,
                                                                   "trial": list(cm.trial_ids)})
 

@@ -89,24 +89,32 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     t0 = time.perf_counter()
     point, ravel, unravel = _ravel(pymc_model)
     compile_kw = {} if mode is None else {"mode": mode}
-    logp = pymc_model.compile_logp(**compile_kw)
-    dlogp = pymc_model.compile_dlogp(**compile_kw)
+    # One graph for the density and its gradient: the engine Op is evaluated once per point
+    # (two compiled functions would integrate every flight twice).
+    logp_dlogp = pymc_model.compile_fn([pymc_model.logp(), pymc_model.dlogp()], inputs=pymc_model.value_vars,
+                                       on_unused_input="ignore", **compile_kw)
     n_grad = 0
+    shift = 0.0
 
     def f(x):
         nonlocal n_grad
         n_grad += 1
-        p = unravel(x)
-        v = float(logp(p))
-        g = np.asarray(dlogp(p), float)
+        v, g = logp_dlogp(unravel(x))
+        v, g = float(v), np.asarray(g, float)
         if not np.isfinite(v) or not np.all(np.isfinite(g)):
             return 1e30, np.zeros_like(x)
-        return -v, -g
+        return -(v - shift), -g
 
     x0 = ravel(point)
+    # Minimized relative to the start's density: L-BFGS-B stops when an iteration lowers the
+    # objective by less than 2.2e-9 of its size, and a campaign's log density (~1e6 and more
+    # far from the mode) would make that a large absolute decrease.
+    start = f(x0)[0]
+    shift = -start if start < 1e29 else 0.0
     res = minimize(f, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": 1e-6})
     if not np.isfinite(res.fun) or res.fun >= 1e29:
         raise LaplaceError(f"no finite posterior mode found ({res.message})")
+    res.fun -= shift
     x = res.x
     n = x.size
     H = np.empty((n, n))

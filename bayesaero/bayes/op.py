@@ -76,10 +76,10 @@ def _generic_kernel():
 
     @numba.njit(cache=False)
     def generic(values, x0, sigma, active, mref, abar, kc, H, A, off, t0, h, r_off, m_off, tr, yr, tm, ym,
-                min_speed, max_angle, nu):
+                min_speed, max_angle, nu, gradient):
         n = x0.shape[0]
         n_a = active.shape[0]
-        n_p = N_X0 + n_a
+        n_p = N_X0 + n_a if gradient else 0
         ll = np.empty(n)
         gv = np.zeros((n, n_a))
         gx = np.zeros((n, N_X0))
@@ -95,14 +95,14 @@ def _generic_kernel():
             wm = np.empty(3)
             for c in range(3):
                 wm[c] = 1.0 / sigma[i, 1 + c]
-            grad = np.zeros(n_p)
+            grad = np.zeros(max(n_p, 1))
             dsig = np.zeros(4)
             status = np.zeros(2)
             y_r = yr[r_off[i]:r_off[i + 1]].copy()
             y_m = ym[m_off[i]:m_off[i + 1]].copy()
             l = integrate(x, W, kc[i].copy(), mref.copy(), abar.copy(), active.copy(), H[i].copy(), A[i].copy(),
                           off[i].copy(), t0[i], h[i], tr[r_off[i]:r_off[i + 1]].copy(),
-                          tm[m_off[i]:m_off[i + 1]].copy(), np.zeros(0), True, limits, 1, y_r, y_m,
+                          tm[m_off[i]:m_off[i + 1]].copy(), np.zeros(0), gradient, limits, 1, y_r, y_m,
                           1.0 / sigma[i, 0], wm, nu, np.empty(0), np.empty((0, n_p)), np.empty((0, 3)),
                           np.empty((0, 3, n_p)), np.empty((0, n_state)), grad, dsig, status)
             ok = status[0] == 0 and math.isfinite(l)
@@ -114,6 +114,8 @@ def _generic_kernel():
                 ll[i] = -np.inf
                 continue
             ll[i] = l
+            if not gradient:
+                continue
             for j in range(N_X0):
                 gx[i, j] = grad[j]
             for q in range(n_a):
@@ -147,16 +149,18 @@ def pack(trials: Sequence[TrialData], aero: AeroDescription, *, nu: float = 0.0)
     )
 
 
-def python_kernel(packed: tuple):
+def python_kernel(packed: tuple, gradient: bool = True):
     """``(values (n, n_a), x0 (n, 9), sigma (n, 4)) -> (ll, g_values, g_x0, g_sigma)`` from Python.
 
     Calls the once-compiled :func:`_generic_kernel` with a campaign's packed data
-    (:func:`pack`): no compilation per campaign.
+    (:func:`pack`): no compilation per campaign. With ``gradient=False`` the flights are
+    integrated without sensitivities (about a third of the cost) and the gradient
+    outputs are zeros: the kernel for log-likelihoods of many draws.
     """
     generic = _generic_kernel()
 
     def kernel(values, x0, sigma):
-        return generic(values, x0, sigma, *packed)
+        return generic(values, x0, sigma, *packed, gradient)
 
     return kernel
 
@@ -178,7 +182,7 @@ def make_kernel(packed: tuple):
         # instead of compiling it again for read-only ones (about 5 s, measured).
         return generic(values, x0, sigma, active.copy(), mref.copy(), abar.copy(), kc.copy(), H.copy(), A.copy(),
                        off.copy(), t0.copy(), h.copy(), r_off.copy(), m_off.copy(), tr.copy(), yr.copy(), tm.copy(),
-                       ym.copy(), min_speed, max_angle, nu_)
+                       ym.copy(), min_speed, max_angle, nu_, True)
 
     return kernel
 
@@ -234,6 +238,7 @@ class CampaignLogLik(Op):
         # The key identifies the data and settings: equal keys mean interchangeable Ops.
         self.key = data_key(self.packed, aero.parameter_names)
         self._kernel = None
+        self._value_kernel = None
         self._numba_kernel = None
 
     @property
@@ -242,6 +247,18 @@ class CampaignLogLik(Op):
         if self._kernel is None:
             self._kernel = python_kernel(self.packed)
         return self._kernel
+
+    def loglik(self, values: np.ndarray, x0: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """Per-trial log-likelihood ``(n_trial,)`` without its gradient (no sensitivities integrated).
+
+        The same numbers as the first output of :attr:`kernel` (same steps, same
+        arithmetic of the states), at about a third of the cost: for the log-likelihood
+        of many draws (pointwise log-likelihood, calibration ranks).
+        """
+        if self._value_kernel is None:
+            self._value_kernel = python_kernel(self.packed, gradient=False)
+        return self._value_kernel(np.ascontiguousarray(values, float), np.ascontiguousarray(x0, float),
+                                  np.ascontiguousarray(sigma, float))[0]
 
     @property
     def numba_kernel(self):

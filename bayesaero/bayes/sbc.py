@@ -98,9 +98,7 @@ def loglik_at(campaign_model: CampaignModel, per_trial_values: np.ndarray, x0: n
         if cm.sigma is None:
             raise ValueError("the model estimates the noise: give the true sigma")
         sigma = cm.sigma
-    ll = cm.op.kernel(np.ascontiguousarray(per_trial_values, float), np.ascontiguousarray(x0, float),
-                      np.ascontiguousarray(sigma, float))[0]
-    return float(np.sum(ll))
+    return float(np.sum(cm.op.loglik(per_trial_values, x0, sigma)))
 
 
 def coverage(hits: np.ndarray, level: float, *, confidence: float = 0.95) -> dict[str, Any]:

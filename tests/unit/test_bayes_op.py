@@ -47,6 +47,18 @@ def test_kernel_matches_engine_loglik(campaign, op_inputs):
         np.testing.assert_allclose(gs[i], ds, rtol=1e-7)
 
 
+def test_value_only_loglik_equals_the_kernels(op_inputs):
+    """op.loglik integrates without sensitivities; the states' arithmetic is the same."""
+    op, _, V, X, S = op_inputs
+    ll = op.kernel(V, X, S)[0]
+    # Same kernel with the sensitivity branches off: equal up to FMA contraction.
+    np.testing.assert_allclose(op.loglik(V, X, S), ll, rtol=1e-12)
+    X = X.copy()
+    X[0, 1] = np.radians(89.0)
+    out = op.loglik(V, X, S)
+    assert out[0] == -np.inf and out[1] == pytest.approx(ll[1], rel=1e-12)
+
+
 def test_gradient_matches_finite_differences_through_pytensor(op_inputs):
     op, _, V, X, S = op_inputs
     v, x, s = pt.dmatrix("v"), pt.dmatrix("x"), pt.dmatrix("s")

@@ -55,6 +55,11 @@ from ..vehicle import Envelope
 MIN_YAW_CYCLES = 1.5
 #: The oscillating part of ``hx`` must exceed this many noise sigmas (rms) to be used.
 MIN_YAW_SNR = 3.0
+#: Least Mach span (max - min) of a flight for the roll fit to try Clp's Mach slope as well.
+MIN_ROLL_SLOPE_MACH_SPAN = 0.1
+#: The roll fit with Clp's Mach slope is kept when its rms phase misfit is below this
+#: fraction of the fit without it (a slope that only trades with Clp does not pay).
+ROLL_SLOPE_GAIN = 0.5
 
 
 @dataclass(frozen=True)
@@ -185,6 +190,9 @@ class RollEstimate:
         Time mean of ``p / V`` along the fitted roll history, rad/m.
     residual_sd : float
         rms phase residual, rad.
+    Clp_slope : float
+        Correction to the Mach slope of Clp's shape (per Mach number) when the fit needed
+        one (:data:`ROLL_SLOPE_GAIN`), else 0.
     """
 
     phi0: float
@@ -193,6 +201,7 @@ class RollEstimate:
     Cld: float | None
     p_over_V: float
     residual_sd: float
+    Clp_slope: float = 0.0
 
 
 def _roll_history(t: np.ndarray, p0: float, Clp: np.ndarray | float, Cld: np.ndarray | float, drag: DragEstimate,
@@ -270,6 +279,11 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
     fit_clp = Clp_start is not None
     fit_cld = fit_clp and Cld_start is not None and delta != 0.0
 
+    dmach = mach_mid - drag.mach_mean
+    # Clp's Mach slope (a correction to the nominal shape) can be fitted when the flight
+    # spans enough Mach numbers; it is kept when it explains the phase far better.
+    try_slope = fit_clp and float(np.ptp(mach_mid)) >= MIN_ROLL_SLOPE_MACH_SPAN
+
     def unpack(x):
         clp = x[2] if fit_clp else 0.0
         cld = x[3] if fit_cld else (Cld_start or 0.0)
@@ -277,7 +291,8 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
 
     def model(x):
         phi0, p0, clp, cld = unpack(x)
-        p = _roll_history(t, p0, clp + clp_var, cld + cld_var, drag, a_roll, delta, d)
+        slope = x[-1] * dmach if x.size > 2 + fit_clp + fit_cld else 0.0
+        p = _roll_history(t, p0, clp + clp_var + slope, cld + cld_var, drag, a_roll, delta, d)
         return phi0 + np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))]), p
 
     start = [phi_lin + p_lin * (t[0] - drag.t0), p_lin]
@@ -288,6 +303,14 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
     # phi0 refers to t[0] inside the model; shifted to t0 below.
     scale = [1.0, max(abs(p_lin), 10.0)] + [max(abs(v), 1.0) for v in start[2:]]
     sol = least_squares(lambda x: model(x)[0] - phase, start, x_scale=scale, method="lm", max_nfev=2000)
+    if try_slope:
+        # A Clp whose Mach slope differs from the nominal shape makes the spin rise and fall
+        # within the flight in a way the nominal shape cannot follow; the fit then lands on
+        # a wrong p0 (measured on calibration replicates: p0 1553 rad/s for 868, 1.5 rad rms).
+        with_slope = least_squares(lambda x: model(x)[0] - phase, np.r_[sol.x, 0.0],
+                                   x_scale=scale + [max(abs(sol.x[2]), 1.0)], method="lm", max_nfev=2000)
+        if np.sqrt(np.mean(with_slope.fun ** 2)) < ROLL_SLOPE_GAIN * np.sqrt(np.mean(sol.fun ** 2)):
+            sol = with_slope
     phi_t, p_t = model(sol.x)
     phi0, p0, clp, cld = unpack(sol.x)
     # Back to t0 (the first present sample may come a little later).
@@ -297,6 +320,7 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
         phi0=float(math.remainder(phi0, 2 * math.pi)), p0=float(p_t[0]),
         Clp=float(clp) if fit_clp else None, Cld=float(cld) if fit_cld else None,
         p_over_V=float(np.mean(p_t / V)), residual_sd=float(np.sqrt(np.mean(sol.fun ** 2))),
+        Clp_slope=float(sol.x[-1]) if sol.x.size > 2 + fit_clp + fit_cld else 0.0,
     )
 
 
@@ -456,6 +480,9 @@ class FirstGuess:
         Constant value of every coefficient of the vehicle description at the trial's
         mean Mach number; ``Cma`` about the model's own c.g.
     mach_mean : float
+    slope_corrections : dict
+        Coefficient -> correction to its nominal Mach slope (per Mach number) that the
+        signals showed (the roll fit's ``Clp``); the others follow the nominal shape.
     sources : dict
         Coefficient or state name -> where the value came from.
     drag, roll, yaw
@@ -472,6 +499,7 @@ class FirstGuess:
     roll: RollEstimate
     yaw: YawEstimate | None
     notes: tuple[str, ...] = field(default=())
+    slope_corrections: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
@@ -479,6 +507,7 @@ class FirstGuess:
             "x0": {n: float(v) for n, v in zip(INITIAL_STATE_NAMES, self.x0)},
             "coefficients": {c: float(v) for c, v in self.coefficients.items()},
             "mach_mean": self.mach_mean, "sources": dict(self.sources), "notes": list(self.notes),
+            "slope_corrections": {c: float(v) for c, v in self.slope_corrections.items()},
         }
 
 
@@ -528,6 +557,7 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
     delta = math.radians(launch.cant_deg)
     dx_over_d = vehicle.cg_offset(model)
     notes: list[str] = []
+    slopes: dict[str, float] = {}
     sources: dict[str, str] = {}
 
     drag = drag_from_radar(trial.radar.time_s, trial.radar.velocity_m_s, t0, model.mass_kg, S, rho, a, theta0)
@@ -562,6 +592,9 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
         if roll.Clp < 0:
             coefficients["Clp"] = roll.Clp
             sources["Clp"] = "radial magnetometer phase (roll equation)"
+            if roll.Clp_slope:
+                slopes["Clp"] = roll.Clp_slope
+                sources["Clp"] += ", with its Mach slope"
         else:
             notes.append(f"roll fit gave Clp = {roll.Clp:.3g} >= 0; nominal value kept")
     if roll.Cld is not None:
@@ -599,4 +632,5 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
     for n in ("alpha0", "beta0", "q0", "r0"):
         sources[n] = "zero (fitted first, coefficients held)"
     sources["theta0"] = sources["psi0"] = "launch elevation / azimuth"
-    return FirstGuess(trial.id, x0, coefficients, drag.mach_mean, sources, drag, roll, yaw if usable else None, tuple(notes))
+    return FirstGuess(trial.id, x0, coefficients, drag.mach_mean, sources, drag, roll, yaw if usable else None, tuple(notes),
+                      slopes)

@@ -295,13 +295,19 @@ class SingleFit:
         per_trial = hand.pop(tid, {}) if isinstance(hand.get(tid), Mapping) else {}
         hand = {k: v for k, v in hand.items() if not isinstance(v, Mapping)}
         start.update({k: float(v) for k, v in {**hand, **per_trial}.items()})
+        # A Mach slope the signals showed (the roll fit's Clp) corrects the start's shape.
+        slope = {c: v for c, v in fg.slope_corrections.items() if c not in hand and c not in per_trial}
         if self.shape == "constant":
-            weights = lambda c: {"0": start[c], "1": 0.0} if self.slopes else {"0": start[c]}  # noqa: E731
+            weights = lambda c: {"0": start[c], "1": slope.get(c, 0.0)} if self.slopes else {"0": start[c]}  # noqa: E731
             tables = {c: CoefficientTable(c, weights(c), mach_ref=fg.mach_mean) for c in vehicle.aero.tables}
             return AeroDescription(tables), start
         aero = vehicle.aero
         vals = aero.values
         upd = {f"{c}0": vals.get(f"{c}0", 0.0) + start[c] - float(aero.evaluate(c, fg.mach_mean, 0.0)) for c in aero.tables}
+        for c, ds in slope.items():
+            if f"{c}1" in vals:  # value at the mean Mach number kept
+                upd[f"{c}1"] = vals[f"{c}1"] + ds
+                upd[f"{c}0"] -= ds * (fg.mach_mean - aero.tables[c].mach_ref)
         missing = [c for c in aero.tables if f"{c}0" not in vals]
         if missing:
             # A table without a constant term gets one (zero nominal) to carry the fitted value.

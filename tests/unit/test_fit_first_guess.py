@@ -102,4 +102,26 @@ def test_first_guess_of_the_builtin_trials(campaigns, which):
         for c_ in ("Clp", "Cld"):
             if fg.sources.get(c_, "").startswith("radial"):
                 assert fg.coefficients[c_] == pytest.approx(truth[c_], rel=0.15), (tid, c_)
-        assert set(fg.as_dict()) == {"x0", "coefficients", "mach_mean", "sources", "notes"}
+        assert set(fg.as_dict()) == {"x0", "coefficients", "mach_mean", "sources", "notes", "slope_corrections"}
+
+
+def test_spin_of_a_roll_damping_whose_mach_slope_is_not_nominal():
+    """Calibration replicate 4 (prior scale 0.4, seed 0) of the Basic Finner: Clp1 10.4
+    against the vehicle's 7.2, Cld 15.5 - 2.2 M. The spin doubles in the first 0.05 s and
+    then falls; the nominal Mach shape of Clp cannot follow that, and the roll fit ended at
+    p0 = 1553 rad/s for 868 (1.5 rad rms phase misfit). With Clp's Mach slope fitted as
+    well, the spin is found again (tolerance as for the built-in trials: 5 %)."""
+    from bayesaero.simulate import builtin_plan_path, load_plan
+
+    plan = load_plan(builtin_plan_path("basic-finner"))
+    truth = plan.truth.with_values({"Clp0": -36.84, "Clp1": 10.43, "Cld0": 15.52, "Cld1": -2.18})
+    tp = next(t for t in plan.trials if t.id == "case2")
+    x0 = tp.x0.copy()
+    x0[3] = 868.4
+    tp = dataclasses.replace(tp, x0=x0, duration_s=0.3, magnetometer_rate_hz=2000.0)
+    c = simulate(dataclasses.replace(plan, truth=truth, trials=(tp,)), seed=3)
+    trial = c.trials["case2"]
+    fg = first_guess(trial, c.vehicle, trial.noise.magnetometer)
+    assert fg.x0[3] == pytest.approx(868.4, rel=0.05)
+    assert fg.sources["Clp"].startswith("radial")
+    assert fg.coefficients["Clp"] == pytest.approx(float(truth.evaluate("Clp", fg.mach_mean, 0.0)), rel=0.15)

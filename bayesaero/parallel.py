@@ -293,6 +293,8 @@ def _call(fn: Callable[[Any], Any], key: str, args: Any) -> dict:
         value, status = None, FAILED
         reason = f"{type(exc).__name__}: {exc}"
         tb = traceback.format_exc(limit=20)
+        # Context the task attached on its way out (PEP 678 notes: where it started from, ...).
+        notes += [str(n) for n in getattr(exc, "__notes__", ())]
     return {"key": key, "status": status, "value": value, "reason": reason, "kind": None if status == DONE else "task",
             "wall_s": time.perf_counter() - t, "worker": _worker_label(), "traceback": tb, "notes": notes}
 

@@ -134,6 +134,36 @@ def _draw_and_simulate(spec: ReplicateSpec, rng_truth, rng_noise) -> tuple[Truth
     raise IntegrationError(f"{MAX_REDRAWS} truths drawn from the prior could not be flown; last: {rejected[-1]}")
 
 
+def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any], post_seed: int, tmp: Path):
+    """The replicate's posterior: ``(draws, thinning, log-likelihood per draw, sampler facts, model)``."""
+    from ..bayes.model import build_model
+    from ..bayes.sbc import draw_loglik, thin_for_ranks
+
+    if spec.method == "laplace":
+        from ..bayes.laplace import laplace
+
+        cm = build_model(prepared, init=init, **model_kw)
+        # No compilation: a replicate's model is new each time, and compiling it with numba
+        # cost more than the whole optimization evaluated in Python.
+        tree = laplace(cm, draws=spec.draws, seed=post_seed, mode="FAST_COMPILE")
+        post = tree["posterior"].to_dataset()
+        sampler = {"optimizer": tree.attrs.get("optimizer"), "n_gradient": tree.attrs.get("n_gradient")}
+        return post, 1, draw_loglik(cm, post), sampler, cm
+    import json
+
+    from ..bayes.sample import sample
+
+    out = tmp / "posterior"
+    tree = sample(prepared, out, draws=spec.draws, tune=spec.tune, chains=spec.chains, seed=post_seed,
+                  init=init, cores=1, chain_processes=False, **model_kw)
+    diag = json.loads((out / "diagnostics.json").read_text())
+    sampler = {k: diag.get(k) for k in ("max_rhat", "min_ess_bulk", "min_ess_tail", "divergences",
+                                        "divergence_fraction", "converged")}
+    cm = build_model(prepared, init=init, **model_kw)  # the same model, for the truth's log-likelihood
+    post = tree["posterior"].to_dataset()
+    return post, thin_for_ranks(post), tree["log_likelihood"]["loglik"].values.sum(axis=-1), sampler, cm
+
+
 def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
     """One replicate (see the module docstring); a JSON-ready document.
 
@@ -142,8 +172,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
     ``thin``, ``quantities`` (name -> :func:`bayesaero.bayes.sbc.truth_rank`), ``sampler``
     (NUTS: R-hat, ESS, divergences, converged), ``timing_s``.
     """
-    from ..bayes.model import build_model
-    from ..bayes.sbc import draw_loglik, loglik_at, thin_for_ranks, truth_rank
+    from ..bayes.sbc import loglik_at, truth_rank
     from ..campaign import load_campaign, write_campaign
     from ..campaign.faults import prepare_campaign
     from ..fit import fit_campaign
@@ -171,33 +200,13 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
         model_kw = dict(free=list(spec.prior.free), x0_priors=spec.prior.state_priors(ids), noise=spec.noise,
                         priors=spec.prior.full_aero_prior if spec.prior.full_aero_prior is not None else "auto")
         t = time.perf_counter()
-        sampler: dict[str, Any] = {}
-        if spec.method == "laplace":
-            from ..bayes.laplace import laplace
-
-            cm = build_model(prepared, init=init, **model_kw)
-            # No compilation: a replicate's model is new each time, and compiling it with numba
-            # cost more than the whole optimization evaluated in Python.
-            tree = laplace(cm, draws=spec.draws, seed=post_seed, mode="FAST_COMPILE")
-            post = tree["posterior"].to_dataset()
-            thin = 1
-            ll = draw_loglik(cm, post)
-            sampler = {"optimizer": tree.attrs.get("optimizer"), "n_gradient": tree.attrs.get("n_gradient")}
-        else:
-            import json
-
-            from ..bayes.sample import sample
-
-            out = Path(tmp) / "posterior"
-            tree = sample(prepared, out, draws=spec.draws, tune=spec.tune, chains=spec.chains, seed=post_seed,
-                          init=init, cores=1, chain_processes=False, **model_kw)
-            diag = json.loads((out / "diagnostics.json").read_text())
-            sampler = {k: diag.get(k) for k in ("max_rhat", "min_ess_bulk", "min_ess_tail", "divergences",
-                                                "divergence_fraction", "converged")}
-            cm = build_model(prepared, init=init, **model_kw)  # the same model, for the truth's log-likelihood
-            post = tree["posterior"].to_dataset()
-            thin = thin_for_ranks(post)
-            ll = tree["log_likelihood"]["loglik"].values.sum(axis=-1)
+        start_note = "least-squares fit" if init is not None else f"nominal weights ({start.reason})"
+        try:
+            post, thin, ll, sampler, cm = _posterior(spec, prepared, init, model_kw, post_seed, Path(tmp))
+        except Exception as exc:
+            # The failure's reason alone hides whether the least-squares start was usable.
+            exc.add_note(f"the posterior started from the {start_note}")
+            raise
         timing["posterior"] = time.perf_counter() - t
     order = [plan_ids.index(t) for t in cm.trial_ids]
     a = post["aero"].values[:, ::thin].reshape(-1, post["aero"].shape[-1])
@@ -220,7 +229,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
                             for i, t in enumerate(plan_ids)}},
         "rejected_truths": rejected,
         "fit": {"converged": bool(fit_doc.get("converged")), "iterations": fit_doc.get("iterations")},
-        "start": "least-squares fit" if init is not None else f"nominal weights ({start.reason})",
+        "start": start_note,
         "data_notes": report.notes(),
         "method": spec.method, "thin": thin, "sampler": sampler, "quantities": quantities, "timing_s": timing,
     }

@@ -196,7 +196,7 @@ def _read_replicates(out: Path, replicates: int, settings: Mapping[str, Any]) ->
         if r.status == DONE:
             done.append(r.value)
         else:
-            failed[key] = {"reason": r.reason, "kind": r.kind}
+            failed[key] = {"reason": r.reason, "kind": r.kind} | ({"notes": list(r.notes)} if r.notes else {})
     return done, failed
 
 

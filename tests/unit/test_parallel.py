@@ -20,7 +20,9 @@ cloudpickle.register_pickle_by_value(sys.modules[__name__])
 def square_task(args):
     """A tiny task: a deterministic number, where it ran, the worker's PyTensor flags."""
     if args["x"] < 0:
-        raise ValueError(f"negative input {args['x']}")
+        exc = ValueError(f"negative input {args['x']}")
+        exc.add_note("started from the nominal weights")  # context a task attaches (PEP 678)
+        raise exc
     return {"y": args["x"] ** 2 + 0.5, "pid": os.getpid(), "flags": os.environ.get("PYTENSOR_FLAGS", "")}
 
 
@@ -83,8 +85,9 @@ def test_a_failed_task_is_recorded_with_its_reason_and_is_final(tmp_path):
     bad = run.failed()["t-1"]
     assert bad.status == FAILED and bad.kind == "task" and bad.reason == "ValueError: negative input -1"
     assert "square_task" in bad.traceback
+    assert bad.notes == ["started from the nominal weights"]
     doc = json.loads(result_path(tmp_path, "t-1").read_text())
-    assert doc["status"] == FAILED and doc["reason"] == bad.reason
+    assert doc["status"] == FAILED and doc["reason"] == bad.reason and doc["notes"] == bad.notes
     assert run.summary()["failures"] == {"t-1": {"reason": bad.reason, "kind": "task"}}
     again = run_many(ts, square_task, scheduler="none", out_dir=tmp_path, progress=False, warm=False)
     assert again.n_reused == 2

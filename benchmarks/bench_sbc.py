@@ -35,10 +35,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bayesaero.calibrate import run_calibration  # noqa: E402
-from bayesaero.calibrate.replicate import equal_results  # noqa: E402
-from bayesaero.simulate import builtin_plan_path, load_plan  # noqa: E402
-from bayesaero.tomlfile import write_text_atomic  # noqa: E402
+# bayesaero is imported inside main(): Dask's spawned workers re-import this script, and
+# pytensor imported there (through bayesaero) would come before each worker sets its own
+# compile folder (parallel.run_many notes it in every replicate: measured 2026-12-20).
 
 
 def _brief(doc: dict, wall: float) -> dict:
@@ -58,6 +57,11 @@ def _brief(doc: dict, wall: float) -> dict:
 
 
 def main(argv=None) -> int:
+    from bayesaero.calibrate import run_calibration
+    from bayesaero.calibrate.replicate import equal_results
+    from bayesaero.simulate import builtin_plan_path, load_plan
+    from bayesaero.tomlfile import write_text_atomic
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--laplace", type=int, default=400, help="Laplace replicates (0: skip)")
     ap.add_argument("--nuts", type=int, default=100, help="NUTS replicates (0: skip)")

@@ -94,23 +94,23 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     logp_dlogp = pymc_model.compile_fn([pymc_model.logp(), pymc_model.dlogp()], inputs=pymc_model.value_vars,
                                        on_unused_input="ignore", **compile_kw)
     n_grad = 0
-    shift = 0.0
+    # Minimized relative to the first finite density (the start's): L-BFGS-B stops when an
+    # iteration lowers the objective by less than 2.2e-9 of its size, and a campaign's log
+    # density (~1e6, and 1e9 far from the mode) would make that a large absolute decrease.
+    shift = None
 
     def f(x):
-        nonlocal n_grad
+        nonlocal n_grad, shift
         n_grad += 1
         v, g = logp_dlogp(unravel(x))
         v, g = float(v), np.asarray(g, float)
         if not np.isfinite(v) or not np.all(np.isfinite(g)):
             return 1e30, np.zeros_like(x)
+        if shift is None:
+            shift = v
         return -(v - shift), -g
 
     x0 = ravel(point)
-    # Minimized relative to the start's density: L-BFGS-B stops when an iteration lowers the
-    # objective by less than 2.2e-9 of its size, and a campaign's log density (~1e6 and more
-    # far from the mode) would make that a large absolute decrease.
-    start = f(x0)[0]
-    shift = -start if start < 1e29 else 0.0
     res = minimize(f, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": 1e-6})
     if not np.isfinite(res.fun) or res.fun >= 1e29:
         raise LaplaceError(f"no finite posterior mode found ({res.message})")

@@ -283,6 +283,7 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
     # Clp's Mach slope (a correction to the nominal shape) can be fitted when the flight
     # spans enough Mach numbers; it is kept when it explains the phase far better.
     try_slope = fit_clp and float(np.ptp(mach_mid)) >= MIN_ROLL_SLOPE_MACH_SPAN
+    n_base = 2 + fit_clp + fit_cld  # phi0, p0 (, Clp (, Cld)); the slope comes last when fitted
 
     def unpack(x):
         clp = x[2] if fit_clp else 0.0
@@ -291,7 +292,7 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
 
     def model(x):
         phi0, p0, clp, cld = unpack(x)
-        slope = x[-1] * dmach if x.size > 2 + fit_clp + fit_cld else 0.0
+        slope = x[-1] * dmach if x.size > n_base else 0.0
         p = _roll_history(t, p0, clp + clp_var + slope, cld + cld_var, drag, a_roll, delta, d)
         return phi0 + np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))]), p
 
@@ -320,7 +321,7 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
         phi0=float(math.remainder(phi0, 2 * math.pi)), p0=float(p_t[0]),
         Clp=float(clp) if fit_clp else None, Cld=float(cld) if fit_cld else None,
         p_over_V=float(np.mean(p_t / V)), residual_sd=float(np.sqrt(np.mean(sol.fun ** 2))),
-        Clp_slope=float(sol.x[-1]) if sol.x.size > 2 + fit_clp + fit_cld else 0.0,
+        Clp_slope=float(sol.x[-1]) if sol.x.size > n_base else 0.0,
     )
 
 

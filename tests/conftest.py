@@ -12,6 +12,7 @@ once; the modules that read the demo's output share one group with the demo.
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -126,3 +127,30 @@ def short_finner_campaign(basic_finner_plan):
     trials = tuple(dataclasses.replace(t, duration_s=0.08, magnetometer_rate_hz=2000.0, magnetometer_dropouts_s=((0.05, 0.052),))
                    for t in basic_finner_plan.trials if t.id in ("case1", "case5"))
     return simulate(dataclasses.replace(basic_finner_plan, trials=trials), seed=1)
+
+
+@pytest.fixture(scope="session")
+def replicate_trial(basic_finner_plan):
+    """``make(weights, trial_id, x0, seed=3, magnetometer_rate_hz=2000.0)``: one Basic Finner
+    trial of the built-in plan (0.3 s) flown with a calibration replicate's truth."""
+    def make(weights, tid, x0, seed=3, magnetometer_rate_hz=2000.0):
+        plan = basic_finner_plan
+        tp = next(t for t in plan.trials if t.id == tid)
+        tp = dataclasses.replace(tp, x0=np.asarray(x0, float), duration_s=0.3, magnetometer_rate_hz=magnetometer_rate_hz)
+        c = simulate(dataclasses.replace(plan, truth=plan.truth.with_values(weights), trials=(tp,)), seed=seed)
+        return c, c.trials[tid]
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def replicate_15_case2(replicate_trial):
+    """Calibration replicate 15 of the Basic Finner (``--prior-scale 0.4 --seed 0``), trial
+    case2 at the plan's 10 kHz magnetometer: Clp = -29.2 + 11.8 M and Cld = 16.6 - 4.8 M
+    (Mach slopes far from the vehicle's), q0 = -23.9 rad/s. Its first guess and single fit
+    failed (p0 962 rad/s for 985; reduced chi-square 3.4e4)."""
+    weights = {"CD0": 1.53, "CD1": -0.293, "CD2": 0.036, "CLa0": 19.798, "CLa1": -9.449, "Clp0": -29.24,
+               "Clp1": 11.815, "Cld0": 16.6, "Cld1": -4.797, "Cma0": -92.577, "Cma1": 44.162, "Cma2": -7.16,
+               "Cmq0": -492.206, "Cmq1": 63.036}
+    x0 = [883.98, -0.0183, 0.0128, 985.17, -23.854, -0.5729, 0.0268, -0.0089, 0.2042]
+    return replicate_trial(weights, "case2", x0, magnetometer_rate_hz=10000.0)

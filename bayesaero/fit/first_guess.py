@@ -55,11 +55,16 @@ from ..vehicle import Envelope
 MIN_YAW_CYCLES = 1.5
 #: The oscillating part of ``hx`` must exceed this many noise sigmas (rms) to be used.
 MIN_YAW_SNR = 3.0
-#: Least Mach span (max - min) of a flight for the roll fit to try Clp's Mach slope as well.
+#: Least Mach span (max - min) of a flight for the roll fit to try Clp's and Cld's Mach slopes as well.
 MIN_ROLL_SLOPE_MACH_SPAN = 0.1
-#: The roll fit with Clp's Mach slope is kept when its rms phase misfit is below this
-#: fraction of the fit without it (a slope that only trades with Clp does not pay).
+#: The roll fit with the Mach slopes is kept when its rms phase misfit is below this
+#: fraction of the fit without them (slopes that only trade with Clp and Cld do not pay).
 ROLL_SLOPE_GAIN = 0.5
+#: The roll fit's p0 stays within this fraction of the spin of the first 5 ms (their phase slope).
+ROLL_P0_RANGE = 0.5
+#: The roll fit's Clp, Cld and their slopes stay within this many magnitudes (max(|start|, 1))
+#: of their start (the vehicle's nominal values).
+ROLL_COEFFICIENT_RANGE = 10.0
 
 
 @dataclass(frozen=True)
@@ -190,9 +195,10 @@ class RollEstimate:
         Time mean of ``p / V`` along the fitted roll history, rad/m.
     residual_sd : float
         rms phase residual, rad.
-    Clp_slope : float
-        Correction to the Mach slope of Clp's shape (per Mach number) when the fit needed
-        one (:data:`ROLL_SLOPE_GAIN`), else 0.
+    Clp_slope, Cld_slope : float
+        Corrections to the Mach slopes of Clp's and Cld's shapes (per Mach number) when the
+        fit needed them (:data:`ROLL_SLOPE_GAIN`), else 0 (Cld's: 0 too when Cld is not
+        fitted).
     """
 
     phi0: float
@@ -202,6 +208,7 @@ class RollEstimate:
     p_over_V: float
     residual_sd: float
     Clp_slope: float = 0.0
+    Cld_slope: float = 0.0
 
 
 def _roll_history(t: np.ndarray, p0: float, Clp: np.ndarray | float, Cld: np.ndarray | float, drag: DragEstimate,
@@ -283,7 +290,12 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
     # Clp's Mach slope (a correction to the nominal shape) can be fitted when the flight
     # spans enough Mach numbers; it is kept when it explains the phase far better.
     try_slope = fit_clp and float(np.ptp(mach_mid)) >= MIN_ROLL_SLOPE_MACH_SPAN
-    n_base = 2 + fit_clp + fit_cld  # phi0, p0 (, Clp (, Cld)); the slope comes last when fitted
+    n_base = 2 + fit_clp + fit_cld  # phi0, p0 (, Clp (, Cld)); the slopes come last when fitted
+
+    def slopes_of(x):
+        if x.size == n_base:
+            return 0.0, 0.0
+        return x[n_base], (x[n_base + 1] if fit_cld else 0.0)
 
     def unpack(x):
         clp = x[2] if fit_clp else 0.0
@@ -292,8 +304,9 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
 
     def model(x):
         phi0, p0, clp, cld = unpack(x)
-        slope = x[-1] * dmach if x.size > n_base else 0.0
-        p = _roll_history(t, p0, clp + clp_var + slope, cld + cld_var, drag, a_roll, delta, d)
+        clp_slope, cld_slope = slopes_of(x)
+        p = _roll_history(t, p0, clp + clp_var + clp_slope * dmach, cld + cld_var + cld_slope * dmach, drag, a_roll,
+                          delta, d)
         return phi0 + np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))]), p
 
     start = [phi_lin + p_lin * (t[0] - drag.t0), p_lin]
@@ -303,13 +316,26 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
         start.append(Cld_start)
     # phi0 refers to t[0] inside the model; shifted to t0 below.
     scale = [1.0, max(abs(p_lin), 10.0)] + [max(abs(v), 1.0) for v in start[2:]]
-    sol = least_squares(lambda x: model(x)[0] - phase, start, x_scale=scale, method="lm", max_nfev=2000)
+    # Bounded: with Clp and Cld free, the phase is matched as well by a spin that relaxes
+    # within a few samples to its fin-cant equilibrium (-2 V Cld delta / (Clp d)), and in that
+    # valley p0 is undetermined (measured on calibration replicates: Clp -8e5, Cld 3e5,
+    # p0 7600 rad/s for 897; its start tumbled). The spin at launch is the first 5 ms' phase
+    # slope within ROLL_P0_RANGE; the roll coefficients stay within ROLL_COEFFICIENT_RANGE of
+    # their magnitudes.
+    lo = [-np.inf, p_lin - ROLL_P0_RANGE * scale[1]] + [v - ROLL_COEFFICIENT_RANGE * s for v, s in zip(start[2:], scale[2:])]
+    hi = [np.inf, p_lin + ROLL_P0_RANGE * scale[1]] + [v + ROLL_COEFFICIENT_RANGE * s for v, s in zip(start[2:], scale[2:])]
+    sol = least_squares(lambda x: model(x)[0] - phase, start, x_scale=scale, bounds=(lo, hi), method="trf",
+                        max_nfev=2000)
     if try_slope:
         # A Clp whose Mach slope differs from the nominal shape makes the spin rise and fall
         # within the flight in a way the nominal shape cannot follow; the fit then lands on
         # a wrong p0 (measured on calibration replicates: p0 1553 rad/s for 868, 1.5 rad rms).
-        with_slope = least_squares(lambda x: model(x)[0] - phase, np.r_[sol.x, 0.0],
-                                   x_scale=scale + [max(abs(sol.x[2]), 1.0)], method="lm", max_nfev=2000)
+        # Cld's slope as well: a fin-cant moment whose Mach slope is not nominal does the same.
+        slope_scale = [max(abs(v), 1.0) for v in sol.x[2:n_base]]
+        with_slope = least_squares(lambda x: model(x)[0] - phase, np.r_[sol.x, np.zeros(len(slope_scale))],
+                                   x_scale=scale + slope_scale, method="trf", max_nfev=2000,
+                                   bounds=(lo + [-ROLL_COEFFICIENT_RANGE * v for v in slope_scale],
+                                           hi + [ROLL_COEFFICIENT_RANGE * v for v in slope_scale]))
         if np.sqrt(np.mean(with_slope.fun ** 2)) < ROLL_SLOPE_GAIN * np.sqrt(np.mean(sol.fun ** 2)):
             sol = with_slope
     phi_t, p_t = model(sol.x)
@@ -321,7 +347,7 @@ def roll_from_magnetometer(time_s: np.ndarray, h_body: np.ndarray, earth_field: 
         phi0=float(math.remainder(phi0, 2 * math.pi)), p0=float(p_t[0]),
         Clp=float(clp) if fit_clp else None, Cld=float(cld) if fit_cld else None,
         p_over_V=float(np.mean(p_t / V)), residual_sd=float(np.sqrt(np.mean(sol.fun ** 2))),
-        Clp_slope=float(sol.x[-1]) if sol.x.size > n_base else 0.0,
+        Clp_slope=float(slopes_of(sol.x)[0]), Cld_slope=float(slopes_of(sol.x)[1]),
     )
 
 
@@ -340,6 +366,9 @@ class YawEstimate:
         Damping rates, 1/m (negative = damped).
     amplitude_rms : float
         rms of the oscillating part of ``hx``, field unit.
+    amplitude_start : float
+        Sum of the modes' amplitudes in ``hx`` at the start of the record, field unit (the
+        damped modes are largest there).
     snr : float
         ``amplitude_rms`` over the noise sigma.
     cycles : float
@@ -353,6 +382,7 @@ class YawEstimate:
     amplitude_rms: float
     snr: float
     cycles: float
+    amplitude_start: float = 0.0
 
 
 def _fft_peak(s: np.ndarray, y: np.ndarray) -> float:
@@ -441,9 +471,10 @@ def yaw_from_axial(s_m: np.ndarray, hx: np.ndarray, spin_per_m: float, noise_sig
     c, *_ = np.linalg.lstsq(A, y, rcond=None)
     osc = A[:, 3:] @ c[3:]
     amp = float(np.sqrt(np.mean(osc ** 2)))
+    amp0 = float(sum(math.hypot(c[3 + 2 * k], c[4 + 2 * k]) for k in range(len(om))))
     wf, ws = (om[0], om[1]) if two_modes else (om[0] + split / 2, abs(om[0] - split / 2))
     lf, ls = (lam[0], lam[1]) if two_modes else (lam[0], lam[0])
-    return YawEstimate(wf / L, ws / L, lf / L, ls / L, amp, amp / noise_sigma, float(np.mean(om)) / (2 * math.pi))
+    return YawEstimate(wf / L, ws / L, lf / L, ls / L, amp, amp / noise_sigma, float(np.mean(om)) / (2 * math.pi), amp0)
 
 
 def moments_from_yaw(yaw: YawEstimate, *, density_kg_m3: float, area_m2: float, d: float, mass_kg: float, Iy: float,
@@ -601,6 +632,9 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
     if roll.Cld is not None:
         coefficients["Cld"] = roll.Cld
         sources["Cld"] = "radial magnetometer phase (roll equation)"
+        if roll.Cld_slope:
+            slopes["Cld"] = roll.Cld_slope
+            sources["Cld"] += ", with its Mach slope"
 
     Iy = 0.5 * (model.Iy + model.Iz)
     spin_per_m = model.Ix * roll.p_over_V / Iy

@@ -28,18 +28,22 @@ constant and Mach weights, :class:`~bayesaero.fit.residuals.OutputError`): the r
 are nearly collinear over one trial's narrow Mach range.
 
 The fit runs in two stages from :func:`~bayesaero.fit.first_guess.first_guess`: the
-initial state alone with the coefficients held (nearly linear, recovers the yaw), then
+initial state alone with the coefficients held (nearly linear, recovers the yaw; started
+from the best point of a grid of incidences and rates sized by the yaw the axial
+magnetometer shows, :func:`transverse_start`), then
 everything (:func:`~bayesaero.fit.residuals.fit_selected`). Before the second stage the
 Cramer-Rao analysis at the stage-1 point names the parameters that the trial cannot
 determine (``Cld`` without fin cant, ``CLa`` of a model near the reference c.g., slopes);
 they are held at their start values and reported "not determined" instead of wandering
 off. With known noise, a trial whose reduced chi-square stays above ``restart_chi2`` (a
 local minimum from a poor yaw first guess) is fitted again from the vehicle's nominal
-moments and the better fit kept.
+moments and the better fit kept; so is a trial whose start from the first guess cannot be
+integrated (the model tumbles), whatever its noise.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
@@ -48,7 +52,7 @@ import numpy as np
 from ..aero import AeroDescription, CoefficientTable
 from ..campaign import Campaign
 from ..engine import RK4, TrialSolution
-from ..errors import InputError, Problem
+from ..errors import InputError, IntegrationError, Problem
 from ..names import INITIAL_STATE_NAMES
 from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, TrialData, trial_data, x0_parameter
 from ..stability import cma_at_cg
@@ -61,6 +65,81 @@ from .uncertainty import DETERMINED, Uncertainty, coefficient_sd, with_held, x0_
 
 #: Default bounds of the initial state about the start: keep proposals physical.
 X0_HALF_WIDTH = {"alpha0": 0.6, "beta0": 0.6, "theta0": 0.5, "psi0": 0.5}
+
+#: Levels of the transverse start grid (:func:`transverse_start`), in units of the yaw
+#: amplitude seen by the axial magnetometer (angles) and of that amplitude times the fast
+#: yaw frequency (rates).
+TRANSVERSE_LEVELS = (-1.0, 0.0, 1.0)
+
+
+def attitude_along(alpha: float, beta: float, phi: float, theta: float, psi: float) -> tuple[float, float]:
+    """Pitch and yaw attitude (rad) at which a body with incidence ``alpha``, ``beta`` flies
+    along the body x axis of attitude ``(phi, theta, psi)`` (the flight path kept, the body
+    turned about an axis normal to it, so the roll changes only to second order).
+    """
+    from ..dynamics import body_velocity, euler_to_dcm_EB
+
+    v = np.asarray(body_velocity(1.0, alpha, beta), float)
+    axis = np.cross([1.0, 0.0, 0.0], v)
+    s, c = float(np.linalg.norm(axis)), float(v[0])
+    if s < 1e-12:
+        return theta, psi
+    k = axis / s
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    Q = np.eye(3) + s * K + (1.0 - c) * (K @ K)       # Rodrigues: Q e_x = v
+    R = np.asarray(euler_to_dcm_EB(phi, theta, psi), float) @ Q.T
+    return float(-math.asin(np.clip(R[2, 0], -1.0, 1.0))), float(math.atan2(R[1, 0], R[0, 0]))
+
+
+def transverse_start(stage1: OutputError, tid: str, fg: FirstGuess, trial) -> np.ndarray:
+    """Stage 1's start: the first guess's x0 with the best of a grid of incidences and rates.
+
+    The first guess starts alpha0, beta0, q0 and r0 at zero; from there stage 1 (a local
+    least-squares search on a periodic signal) stays in a wrong minimum when the model
+    leaves the launcher with a large yaw or pitch rate (calibration replicate 15: q0 = -24
+    rad/s, beta0 = -6 deg; reduced chi-square 4e4 at the end). The axial magnetometer's yaw
+    fit gives the size of the motion: the modes' amplitude in ``hx`` at the start over the
+    Earth field across the flight path is the incidence amplitude ``delta``, and the fast
+    yaw frequency (rad/s) times it the rate amplitude. The grid is ``TRANSVERSE_LEVELS`` of
+    ``delta`` (alpha0, beta0, with the attitude turned so that the flight path stays the
+    line of fire: :func:`attitude_along`) and of the rate amplitude (q0, r0): 81
+    value-only integrations; the candidate of least cost starts stage 1. Without a yaw
+    estimate (no oscillation seen) the zero start stands.
+    """
+    import itertools
+
+    th = stage1.pack()
+    yaw = fg.yaw
+    if yaw is None:
+        return th
+    phi, theta, psi = (float(v) for v in fg.x0[6:9])
+    e = np.array([math.cos(theta) * math.cos(psi), math.cos(theta) * math.sin(psi), -math.sin(theta)])
+    H = np.asarray(trial.earth_field, float)
+    h_perp = float(np.linalg.norm(H - (H @ e) * e))
+    if h_perp <= 0.05 * float(np.linalg.norm(H)):
+        return th
+    delta = min(yaw.amplitude_start / h_perp, X0_HALF_WIDTH["alpha0"])
+    rate = yaw.omega_fast * float(fg.x0[0]) * delta
+    names = stage1.parameter_names
+    at = {n: names.index(x0_parameter(tid, n)) for n in ("alpha0", "beta0", "q0", "r0", "theta0", "psi0")}
+
+    def cost(theta_vec):
+        ev = stage1.evaluate(theta_vec, sensitivities=False)
+        return math.inf if ev.failure is not None else float(ev.residual @ ev.residual)
+
+    best, best_cost = th, cost(th)
+    for la, lb, lq, lr in itertools.product(TRANSVERSE_LEVELS, repeat=4):
+        if not (la or lb or lq or lr):
+            continue
+        cand = th.copy()
+        a, b = la * delta, lb * delta
+        cand[at["alpha0"]], cand[at["beta0"]] = a, b
+        cand[at["q0"]], cand[at["r0"]] = lq * rate, lr * rate
+        cand[at["theta0"]], cand[at["psi0"]] = attitude_along(a, b, phi, theta, psi)
+        c = cost(cand)
+        if c < best_cost:
+            best, best_cost = cand, c
+    return best
 
 
 @dataclass
@@ -263,18 +342,36 @@ class SingleFit:
         envelope = dict(campaign.vehicle.envelopes) if self.envelope else {}
         self.results_: dict[str, TrialFit] = {}
         for tid, trial in campaign.trials.items():
-            result = self._fit_trial(trial, campaign.vehicle, coefs, envelope)
-            chi2 = result.uncertainty.reduced_chi2
-            known = not (result.data.radar_noise_estimated or result.data.magnetometer_noise_estimated)
-            if known and self.restart_chi2 is not None and chi2 > self.restart_chi2:
-                # A misfit far above the noise: a local minimum from a poor first guess of the
-                # moments. Start again from the vehicle's nominal moments; keep the better.
-                again = self._fit_trial(trial, campaign.vehicle, coefs, envelope, nominal_moments=True)
-                better = again.uncertainty.reduced_chi2 < chi2
-                result = again if better else result
-                result.notes.append(f"reduced chi-square {chi2:.3g} from the automatic first guess; restarted from the "
-                                    f"nominal moments ({again.uncertainty.reduced_chi2:.3g}), kept the "
-                                    f"{'restart' if better else 'first fit'}")
+            try:
+                result = self._fit_trial(trial, campaign.vehicle, coefs, envelope)
+            except IntegrationError as exc:
+                # The automatic first guess of the moments can make the start, or stage 2's
+                # start, tumble (a pitch stiffness or damping from a yaw fit of few cycles).
+                # The vehicle's nominal moments fly a stable model; if they fail too, the start
+                # is an input problem and the first error stands.
+                try:
+                    result = self._fit_trial(trial, campaign.vehicle, coefs, envelope, nominal_moments=True)
+                except IntegrationError:
+                    raise exc from None
+                result.notes.append(f"the start from the automatic first guess could not be integrated ({exc}); "
+                                    "started from the nominal moments")
+            else:
+                chi2 = result.uncertainty.reduced_chi2
+                known = not (result.data.radar_noise_estimated or result.data.magnetometer_noise_estimated)
+                if known and self.restart_chi2 is not None and chi2 > self.restart_chi2:
+                    # A misfit far above the noise: a local minimum from a poor first guess of
+                    # the moments. Start again from the vehicle's nominal moments; keep the better.
+                    try:
+                        again = self._fit_trial(trial, campaign.vehicle, coefs, envelope, nominal_moments=True)
+                    except IntegrationError as exc:
+                        result.notes.append(f"reduced chi-square {chi2:.3g} from the automatic first guess; the "
+                                            f"restart from the nominal moments could not be integrated ({exc})")
+                    else:
+                        better = again.uncertainty.reduced_chi2 < chi2
+                        result = again if better else result
+                        result.notes.append(f"reduced chi-square {chi2:.3g} from the automatic first guess; restarted "
+                                            f"from the nominal moments ({again.uncertainty.reduced_chi2:.3g}), kept "
+                                            f"the {'restart' if better else 'first fit'}")
             self.results_[tid] = result
         self.estimates_ = {t: {**{c: v["estimate"] for c, v in r.coefficients.items()},
                                **dict(zip(INITIAL_STATE_NAMES, map(float, r.x0)))} for t, r in self.results_.items()}
@@ -337,10 +434,10 @@ class SingleFit:
         x0_lo = {n: (x0[i] - w, x0[i] + w) for i, n in enumerate(INITIAL_STATE_NAMES) if (w := X0_HALF_WIDTH.get(n))}
         x0_lo["V0"] = (0.8 * x0[0], 1.2 * x0[0])
         launch = {tid: LaunchDirection.of_trial(trial, self.launch_direction_sd_deg)} if self.launch_direction_sd_deg else {}
+        x0_defaults = {x0_parameter(tid, n): v for n, v in x0_lo.items()}
         stage1 = OutputError([data], aero, [], {tid: x0}, solver=self.solver, launch=launch)
-        th = stage1.pack()
-        lo, hi = resolve_bounds(stage1.parameter_names, th, self._x0_bounds(tid),
-                                {x0_parameter(tid, n): v for n, v in x0_lo.items()})
+        th = transverse_start(stage1, tid, fg, trial)
+        lo, hi = resolve_bounds(stage1.parameter_names, th, self._x0_bounds(tid), x0_defaults)
         m1 = minimize(stage1, th, lo, hi, x_scales(x0_magnitudes(x0), self.x_scale), max_nfev=self.max_nfev)
         _, x0_map = stage1.unpack(m1.theta)
         x0 = x0_map[tid]
@@ -358,7 +455,6 @@ class SingleFit:
         magnitude = self._magnitudes(aero, free, mrange, at_max)
         magnitude.update(zip((x0_parameter(tid, n) for n in INITIAL_STATE_NAMES), x0_magnitudes(x0)))
         user = self._coef_bounds(tid, aero, mach)
-        x0_defaults = {x0_parameter(tid, n): v for n, v in x0_lo.items()}
 
         def make_problem(free_now, data_now, x0_now):
             return OutputError(data_now, aero, free_now, x0_now, solver=self.solver, launch=launch, penalties=penalties)

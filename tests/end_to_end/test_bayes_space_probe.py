@@ -90,11 +90,13 @@ PRIOR_DOMINATED_THRESHOLD = 0.1
 def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(basic_finner_campaign, tmp_path):
     """Built-in Basic Finner campaign, all 24 weights free, CFD priors: the weights the a
     posteriori analysis finds insensitive (C1 fails: CLa4, Cmq4 on flights below 11 deg)
-    barely contract (Cmq4 least of all, about 0.1: at the prior-dominated threshold; CLa4
-    below 0.5), and the drag trio is the most correlated set (|r| > 0.99), as the
-    collinearity analysis says. Contractions from 4000 draws carry a Monte Carlo sd of
-    about 0.02 (``CONTRACTION_MC_MARGIN``), so Cmq4 is checked against the threshold plus
-    that margin, not against the threshold itself."""
+    are the two least contracted, both at the prior-dominated threshold (measured
+    2026-12-20: CLa4 -0.003, Cmq4 0.037, then CD4 0.158; which of the two is least is
+    within the Monte Carlo noise: asserting Cmq4 failed on d6726bd), and the drag trio
+    is the most correlated set (|r| > 0.99), as the collinearity analysis says.
+    Contractions from 4000 draws carry a Monte Carlo sd of about 0.02
+    (``CONTRACTION_MC_MARGIN``), so both are checked against the threshold plus that
+    margin, not against the threshold itself."""
     from bayesaero.bayes.posterior import identifiability
     from bayesaero.identifiability import analyse
 
@@ -107,8 +109,8 @@ def test_insensitive_weights_are_prior_dominated_on_the_basic_finner(basic_finne
     insensitive = set(analyse(camp).insensitive) & set(names)
     assert insensitive == {"CLa4", "Cmq4"}
     contraction = post["contraction"]
-    assert min(contraction, key=contraction.get) == "Cmq4"
-    assert contraction["Cmq4"] < PRIOR_DOMINATED_THRESHOLD + CONTRACTION_MC_MARGIN and contraction["CLa4"] < 0.5
+    assert set(sorted(contraction, key=contraction.get)[:2]) == {"CLa4", "Cmq4"}
+    assert max(contraction["Cmq4"], contraction["CLa4"]) < PRIOR_DOMINATED_THRESHOLD + CONTRACTION_MC_MARGIN
     corr = np.array(post["correlation"])
     trio = [names.index(n) for n in ("CD0", "CD1", "CD2")]
     assert min(abs(corr[i, j]) for i in trio for j in trio if i < j) > 0.99

@@ -125,3 +125,39 @@ def test_spin_of_a_roll_damping_whose_mach_slope_is_not_nominal():
     assert fg.x0[3] == pytest.approx(868.4, rel=0.05)
     assert fg.sources["Clp"].startswith("radial")
     assert fg.coefficients["Clp"] == pytest.approx(float(truth.evaluate("Clp", fg.mach_mean, 0.0)), rel=0.15)
+
+
+#: Largest error of the first guess's p0 that the single fit recovers from: the phase drift
+#: dp * T over a 0.3 s flight must stay well below pi, or the magnetometer's periodic misfit
+#: has a local minimum there (replicate 15: p0 23 rad/s low, reduced chi-square 4e4).
+P0_REL = 0.01
+
+
+def test_spin_of_a_fin_cant_moment_whose_mach_slope_is_not_nominal(replicate_15_case2):
+    """Calibration replicate 15 (prior scale 0.4, seed 0), trial case2: Cld = 16.6 - 4.8 M
+    and Clp = -29.2 + 11.8 M, where the vehicle's slopes are far smaller. With Clp's slope
+    alone fitted the roll fit found p0 = 962 rad/s for 985 (0.063 rad rms), and the single
+    fit stayed at reduced chi-square 4e4; with Cld's slope as well, p0 is within P0_REL."""
+    c, trial = replicate_15_case2
+    fg = first_guess(trial, c.vehicle, trial.noise.magnetometer)
+    assert fg.x0[3] == pytest.approx(985.17, rel=P0_REL)
+    assert fg.roll.Cld_slope != 0.0 and "Cld" in fg.slope_corrections
+
+
+def test_roll_fit_does_not_trade_the_spin_for_its_fin_cant_equilibrium(replicate_trial):
+    """Calibration replicate 24 (prior scale 0.4, seed 0), trial case3. Unbounded, the roll
+    fit matched the phase with a spin that relaxes within samples to its fin-cant
+    equilibrium (Clp -8e5, Cld 3e5), where p0 is free: it found 7601 rad/s for 897 and the
+    single fit's start tumbled. Bounded (ROLL_P0_RANGE, ROLL_COEFFICIENT_RANGE), p0 is
+    within P0_REL and Clp within its range of the nominal."""
+    from bayesaero.fit.first_guess import ROLL_COEFFICIENT_RANGE
+
+    weights = {"CD0": 1.105, "CD1": -0.28, "CD2": 0.042, "CLa0": 30.669, "CLa1": -8.08, "Clp0": -33.774,
+               "Clp1": 8.382, "Cld0": 14.271, "Cld1": -3.713, "Cma0": -75.033, "Cma1": 43.057, "Cma2": -7.878,
+               "Cmq0": -470.527, "Cmq1": 57.764}
+    x0 = [882.14, 0.0258, 0.0572, 896.67, 0.3407, 9.8677, -0.085, 0.0251, 0.1442]
+    c, trial = replicate_trial(weights, "case3", x0)
+    fg = first_guess(trial, c.vehicle, trial.noise.magnetometer)
+    assert fg.x0[3] == pytest.approx(896.67, rel=P0_REL)
+    nominal = float(c.vehicle.aero.evaluate("Clp", fg.mach_mean, 0.0))
+    assert abs(fg.coefficients["Clp"] - nominal) <= ROLL_COEFFICIENT_RANGE * max(abs(nominal), 1.0)

@@ -134,3 +134,81 @@ def test_bad_inputs_give_clear_errors(fits, kwargs, match):
     with pytest.raises(InputError, match=match) as err:
         SingleFit(**kwargs).fit(one)
     assert all(p.rule for p in err.value.problems)
+
+
+def test_a_start_that_tumbles_is_refitted_from_the_nominal_moments(basic_finner_plan, monkeypatch):
+    """Calibration replicates 24 and 25 (prior scale 0.4): the automatic first guess's start
+    of a trial could not be integrated (the model tumbles), and the whole fit raised. The
+    trial is now fitted again from the vehicle's nominal moments, with a note; when that
+    fails too, the first error stands."""
+    from bayesaero.errors import IntegrationError
+
+    c = short_campaign(dataclasses.replace(basic_finner_plan, trials=basic_finner_plan.trials[:1]), seed=2)
+    original = SingleFit._fit_trial
+    calls = []
+
+    def tumbles_unless_nominal(self, trial, vehicle, coefs, envelope, nominal_moments=False):
+        calls.append(nominal_moments)
+        if not nominal_moments:
+            raise IntegrationError(trial.id, 0.0375, "total angle of attack exceeded 90 deg (the model tumbles)")
+        return original(self, trial, vehicle, coefs, envelope, nominal_moments=True)
+
+    monkeypatch.setattr(SingleFit, "_fit_trial", tumbles_unless_nominal)
+    fit = SingleFit().fit(c)
+    (result,) = fit.results_.values()
+    assert calls == [False, True] and result.converged
+    assert any("could not be integrated" in n and "nominal moments" in n for n in result.notes)
+
+    def always_tumbles(self, trial, vehicle, coefs, envelope, nominal_moments=False):
+        raise IntegrationError(trial.id, 0.03 if nominal_moments else 0.0375, "the model tumbles")
+
+    monkeypatch.setattr(SingleFit, "_fit_trial", always_tumbles)
+    with pytest.raises(IntegrationError, match="0.0375"):
+        SingleFit().fit(c)
+
+
+@pytest.mark.parametrize("alpha, beta", [(0.05, 0.0), (0.0, -0.1), (0.06, 0.06), (-0.2, 0.15)])
+def test_attitude_along_keeps_the_flight_path(alpha, beta):
+    """The transverse start turns the body, not the flight path: the velocity direction of
+    (alpha, beta) at the new attitude is the body axis of the old one, to second order in
+    the incidence (the roll is kept; tolerance 0.5 alpha_t^2)."""
+    import math
+
+    import numpy as np
+
+    from bayesaero.dynamics import body_velocity, euler_to_dcm_EB
+    from bayesaero.fit.single import attitude_along
+
+    phi, theta, psi = -0.26, 0.01, 0.21
+    theta2, psi2 = attitude_along(alpha, beta, phi, theta, psi)
+    v = np.asarray(euler_to_dcm_EB(phi, theta2, psi2), float) @ np.asarray(body_velocity(1.0, alpha, beta), float)
+    axis = np.asarray(euler_to_dcm_EB(phi, theta, psi), float)[:, 0]
+    alpha_t = math.acos(math.cos(alpha) * math.cos(beta))
+    assert np.linalg.norm(v - axis) <= 0.5 * alpha_t ** 2
+    assert attitude_along(0.0, 0.0, phi, theta, psi) == (theta, psi)
+
+
+def test_transverse_start_finds_the_launch_pitch_rate(replicate_15_case2):
+    """Calibration replicate 15 (prior scale 0.4, seed 0), trial case2: q0 = -23.9 rad/s.
+    From the first guess's zero rates stage 1 ended at reduced chi-square 3.4e4; the grid
+    start (TRANSVERSE_LEVELS of the yaw seen by the axial magnetometer) has the pitch rate's
+    sign and a lower cost than the zero start, and the single fit then converges at the
+    noise (reduced chi-square below 1.2: 1 + 4 sd of a chi-square of 9000 rows, rounded up)."""
+    import numpy as np
+
+    from bayesaero.fit.first_guess import first_guess
+    from bayesaero.fit.residuals import OutputError
+    from bayesaero.fit.single import transverse_start
+    from bayesaero.problem import trial_data
+
+    c, trial = replicate_15_case2
+    sf = SingleFit()
+    fg = first_guess(trial, c.vehicle, trial.noise.magnetometer)
+    aero, _ = sf._start_aero(c.vehicle, fg, "case2")
+    stage1 = OutputError([trial_data(trial, c.vehicle)], aero, [], {"case2": fg.x0}, solver=sf.solver)
+    th = transverse_start(stage1, "case2", fg, trial)
+    q0 = th[stage1.parameter_names.index("case2.q0")]
+    cost = lambda t: float(np.sum(stage1.evaluate(t, sensitivities=False).residual ** 2))  # noqa: E731
+    assert q0 < 0 and cost(th) < cost(stage1.pack())
+    result = sf.fit(c).results_["case2"]
+    assert result.uncertainty.reduced_chi2 < 1.2

@@ -354,7 +354,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             doc = json.loads((out / "calibration.json").read_text())
         except (OSError, ValueError):
             doc = {}
-        if doc.get("n_replicates") == args.replicates and not any(
+        if doc.get("n_replicates") == args.replicates and not args.retry_failed and not any(
                 f.get("kind") == "infrastructure" for f in doc.get("failures", {}).values()):
             print(f"{out}: this calibrate run is complete (nothing to do; --force to run it again)")
             return 0 if doc.get("verdict") == "calibrated" else EXIT_NUMERICAL
@@ -365,7 +365,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                             method=args.method, draws=args.draws, tune=args.tune, chains=args.chains,
                             noise_only=args.noise_only, scheduler=args.scheduler, workers=args.workers,
                             free=free, prior_scale=args.prior_scale, noise_scale=args.wrong_noise_scale,
-                            prior_shift_sd=args.wrong_prior_shift)
+                            prior_shift_sd=args.wrong_prior_shift, retry_failed=args.retry_failed)
     close_run(out)
     for k, c in doc["pooled"].items():
         if c.get("rate") is not None:
@@ -594,6 +594,9 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--wrong-prior-shift", dest="wrong_prior_shift", type=finite_number, default=0.0,
                    help="a deliberately wrong prior: truths drawn with every free weight's prior mean moved by this "
                         "many sds")
+    p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
+                   help="run the replicates that failed in an earlier run of this --out again (finished ones are "
+                        "reused; failures are otherwise final)")
     _dask_options(p)
     _output_options(p)
     p.set_defaults(func=cmd_calibrate)

@@ -383,12 +383,13 @@ def _free_set_folder(free) -> str:
     return "fit-" + hashlib.sha256(repr(free if free == "all" else sorted(free)).encode()).hexdigest()[:10]
 
 
-def _start_document(campaign: Campaign, out: Path, free, command: str | None, folder: str) -> dict | None:
-    """:func:`_start_fit`'s ``estimates.json`` as a document (workers need no shared files), or None."""
+def _start_document(campaign: Campaign, out: Path, free, command: str | None, folder: str):
+    """:func:`_start_fit`'s ``estimates.json`` as a document (workers need no shared files), or None,
+    and its :class:`~bayesaero.fit.results.PosteriorStart`."""
     import json
 
-    path, _ = _start_fit(campaign, out, free, command, folder)
-    return None if path is None else json.loads(path.read_text())
+    path, start = _start_fit(campaign, out, free, command, folder)
+    return (None if path is None else json.loads(path.read_text())), start
 
 
 def _stored_values(out_dir: Path, tasks) -> dict[str, Any]:
@@ -457,7 +458,7 @@ def run_sensitivity(campaign: Campaign | str | os.PathLike, sweep: str | os.Path
         opts = model_options(v, campaign)
         folder = _free_set_folder(opts.get("free"))
         if folder not in starts:
-            starts[folder] = _start_document(campaign, out, opts.get("free"), command, folder)
+            starts[folder] = _start_document(campaign, out, opts.get("free"), command, folder)[0]
         init = starts[folder]
         args = {"campaign": campaign, "options": opts, "init": init, "method": sw.method, "draws": sw.draws,
                 "tune": sw.tune, "chains": sw.chains, "seed": sw.seed, "cores": cores,
@@ -579,7 +580,7 @@ def run_leave_one_out(campaign: Campaign | str | os.PathLike, out_dir: str | os.
     prov = provenance(command, seed)
     say = progress or (lambda line: None)
     t_start = time.perf_counter()
-    init = _start_document(campaign, out, free, command, "fit")
+    init, start_fit = _start_document(campaign, out, free, command, "fit")
     common = {"campaign": campaign, "options": options, "init": init, "method": method, "draws": draws,
               "tune": tune, "chains": chains, "seed": seed, "predictive": predictive,
               "condition_fraction": fraction, "cores": cores}
@@ -606,7 +607,7 @@ def run_leave_one_out(campaign: Campaign | str | os.PathLike, out_dir: str | os.
     doc = {
         "schema": "bayesaero-loo/1", "campaign": campaign.name, "trials": list(campaign.trials), "method": method,
         "draws": draws, "predictive_draws": predictive, "condition_fraction": fraction,
-        "start": "multiple fit of all trials (fit/estimates.json)" if init else "nominal weights (the fit did not converge)",
+        "start": "multiple fit of all trials (fit/estimates.json)" if start_fit.reason is None else start_fit.origin,
         **verdict,
         "scores": scores,
         "influence": influence,

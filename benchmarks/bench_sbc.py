@@ -72,11 +72,13 @@ def main(argv=None) -> int:
     ap.add_argument("--prior-scale", type=float, default=1.0)
     ap.add_argument("--work", type=Path, default=None, help="result folders (default: a temporary folder)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "sbc.json")
+    ap.add_argument("--retry-failed", action="store_true", help="run failed replicates of --work again")
     args = ap.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-sbc-"))
     result = {"command": "python benchmarks/bench_sbc.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "workers": args.workers, "work": str(work)}
-    common = dict(noise_only=args.noise_only, prior_scale=args.prior_scale, seed=0, progress=True)
+    common = dict(noise_only=args.noise_only, prior_scale=args.prior_scale, seed=0, progress=True,
+                  retry_failed=args.retry_failed)
     plan = load_plan(builtin_plan_path("basic-finner"))
     if args.laplace:
         t = time.perf_counter()

@@ -9,9 +9,10 @@
    its data faults handled (:func:`bayesaero.campaign.faults.prepare_campaign`, as
    ``bayesaero fit`` and ``bayesaero sample`` do);
 2. the multiple fit of the model's free weights (:func:`bayesaero.fit.fit_campaign`)
-   starts the posterior; a fit that did not converge, or whose start could not be
-   integrated, is not used (the posterior then starts from the nominal weights, as
-   ``bayesaero sample`` does: :func:`bayesaero.fit.results.posterior_start`);
+   starts the posterior, at its last iterate when it did not converge (then, should the
+   posterior fail from there, at the nominal weights); a fit whose start could not be
+   integrated is not used (the posterior starts from the nominal weights), as
+   ``bayesaero sample`` does: :func:`bayesaero.fit.results.posterior_start`;
 3. the Laplace approximation (:func:`bayesaero.bayes.laplace.laplace`) or NUTS
    (:func:`bayesaero.bayes.sample.sample`, chains one after the other in this process:
    a Dask worker is daemonic and may not fork chains).
@@ -23,6 +24,7 @@ the same draws (NUTS draws thinned to about one per effective draw).
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass
@@ -154,6 +156,7 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
     from ..bayes.sample import sample
 
     out = tmp / "posterior"
+    shutil.rmtree(out, ignore_errors=True)  # a start that failed before (the fit's last iterate)
     tree = sample(prepared, out, draws=spec.draws, tune=spec.tune, chains=spec.chains, seed=post_seed,
                   init=init, cores=1, chain_processes=False, **model_kw)
     diag = json.loads((out / "diagnostics.json").read_text())
@@ -194,19 +197,23 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
         prepared, report = prepare_campaign(campaign)
         t = time.perf_counter()
         start = posterior_start(lambda: fit_campaign(prepared, "multiple", Path(tmp) / "fit", list(spec.prior.free))[1])
-        init, fit_doc = start.estimates, start.fit
+        fit_doc = start.fit
         timing["fit"] = time.perf_counter() - t
         ids = tuple(prepared.trials)
         model_kw = dict(free=list(spec.prior.free), x0_priors=spec.prior.state_priors(ids), noise=spec.noise,
                         priors=spec.prior.full_aero_prior if spec.prior.full_aero_prior is not None else "auto")
         t = time.perf_counter()
-        start_note = "least-squares fit" if init is not None else f"nominal weights ({start.reason})"
-        try:
-            post, thin, ll, sampler, cm = _posterior(spec, prepared, init, model_kw, post_seed, Path(tmp))
-        except Exception as exc:
-            # The failure's reason alone hides whether the least-squares start was usable.
-            exc.add_note(f"the posterior started from the {start_note}")
-            raise
+        while True:
+            try:
+                post, thin, ll, sampler, cm = _posterior(spec, prepared, start.estimates, model_kw, post_seed, Path(tmp))
+                break
+            except Exception as exc:
+                fallback = start.without_iterate(f"{type(exc).__name__}: {exc}")
+                if fallback is None:
+                    # The failure's reason alone hides whether the least-squares start was usable.
+                    exc.add_note(f"the posterior started from the {start.origin}")
+                    raise
+                start = fallback
         timing["posterior"] = time.perf_counter() - t
     order = [plan_ids.index(t) for t in cm.trial_ids]
     a = post["aero"].values[:, ::thin].reshape(-1, post["aero"].shape[-1])
@@ -229,7 +236,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
                             for i, t in enumerate(plan_ids)}},
         "rejected_truths": rejected,
         "fit": {"converged": bool(fit_doc.get("converged")), "iterations": fit_doc.get("iterations")},
-        "start": start_note,
+        "start": start.origin,
         "data_notes": report.notes(),
         "method": spec.method, "thin": thin, "sampler": sampler, "quantities": quantities, "timing_s": timing,
     }

@@ -93,7 +93,7 @@ def run_calibration(
     draws: int = 200, tune: int = 200, chains: int = 2, noise_only: bool = False, seed: int = 0,
     scheduler: str = "local", workers: int | None = None, noise_scale: float = 1.0, prior_shift_sd: float = 0.0,
     noise: str = "auto", prior_scale: float = 1.0, free: Sequence[str] | None = None, progress: bool | Callable[[str], None] = True, indices: Sequence[int] | None = None,
-    provenance: Mapping[str, Any] | None = None,
+    provenance: Mapping[str, Any] | None = None, retry_failed: bool = False,
 ) -> dict[str, Any]:
     """Simulation-based calibration of the Bayesian multiple fit on a plan.
 
@@ -138,6 +138,10 @@ def run_calibration(
         then summarizes whatever of 0 .. replicates-1 is finished.
     provenance : mapping, optional
         Recorded in ``calibration.json``.
+    retry_failed : bool
+        Also run again the replicates that failed before (default: a stored failure is
+        final, a deterministic one would fail the same way): after a change to the
+        estimation that such failures motivated.
 
     Returns
     -------
@@ -170,7 +174,7 @@ def run_calibration(
                                                truth0 if noise_only else None),
                   fingerprint(settings, i)) for i in todo]
     run = run_many(tasks, run_replicate, scheduler=scheduler, workers=workers, out_dir=out / "replicates",
-                   progress=progress, label="calibrate")
+                   progress=progress, label="calibrate", retry_failed=retry_failed)
     doc = summarize(out, replicates, settings, [q.name for q in quantities] + [LOGLIK],
                     {q.name: q.group for q in quantities} | {LOGLIK: "data"})
     doc["run"] = run.summary()

@@ -218,10 +218,11 @@ class PosteriorStart(NamedTuple):
     Attributes
     ----------
     estimates : mapping or None
-        The fit's ``estimates.json`` document when it starts (and scales) the posterior;
-        None when the posterior starts from the vehicle's nominal weights.
+        The fit's ``estimates.json`` document when it starts (and scales) the posterior:
+        its optimum, or its last iterate when it did not converge; None when the posterior
+        starts from the vehicle's nominal weights.
     reason : str or None
-        Why it does not start the posterior.
+        Why it does not start the posterior from a converged fit.
     fit : mapping
         The fit's document whenever the fit ran to its end, converged or not (empty when
         it raised).
@@ -232,18 +233,42 @@ class PosteriorStart(NamedTuple):
     fit: Mapping[str, Any]
 
     @property
+    def origin(self) -> str:
+        """Where the posterior starts: ``"least-squares fit"``, its last iterate, or the nominal weights."""
+        if self.reason is None:
+            return "least-squares fit"
+        if self.estimates is not None:
+            return f"last iterate of the least-squares fit ({self.reason})"
+        return f"nominal weights ({self.reason})"
+
+    @property
     def note(self) -> str | None:
-        """The note of a job that samples from the nominal weights, or None."""
-        return None if self.reason is None else f"{self.reason}: sampling started from the nominal weights"
+        """The note of a job that does not start from a converged fit, or None."""
+        if self.reason is None:
+            return None
+        where = "its last iterate" if self.estimates is not None else "the nominal weights"
+        return f"{self.reason}: sampling started from {where}"
+
+    def without_iterate(self, why: str) -> "PosteriorStart | None":
+        """The start after the last iterate failed to start the posterior (``why``): the
+        nominal weights; None when this start was not an iterate (nothing left to try)."""
+        if self.estimates is None or self.reason is None:
+            return None
+        return PosteriorStart(None, f"{self.reason}; its last iterate did not start the posterior: {why}", self.fit)
 
 
 def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> PosteriorStart:
-    """Run the multiple fit that starts (and scales) a posterior, and say whether it does.
+    """Run the multiple fit that starts (and scales) a posterior, and say where it starts.
 
-    The fit is only a start: a fit that did not converge, or whose start could not be
-    integrated (a trial that tumbles from the automatic first guess), leaves the posterior
-    to start from the vehicle's nominal weights, as ``bayesaero sample`` and calibration
-    replicates both do.
+    The fit is only a start. A converged fit starts the posterior at its optimum. A fit
+    that did not converge (its iteration limit, or a misfit above ``MISFIT_CHI2``) starts
+    it at its last iterate, which is much nearer the posterior than the nominal weights
+    (calibration replicates of the built-in Basic Finner at ``--prior-scale 0.4``: from
+    the nominal weights, at log density about -2e9, the Laplace mode search stops within 2
+    iterations); a caller whose posterior then fails falls back to the nominal weights
+    (:meth:`PosteriorStart.without_iterate`). A fit whose start could not be integrated (a
+    trial that tumbles from the automatic first guess) leaves the posterior to start from
+    the vehicle's nominal weights, as ``bayesaero sample`` and calibration replicates both do.
 
     Parameters
     ----------
@@ -255,7 +280,7 @@ def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> PosteriorStart:
     except IntegrationError as exc:
         return PosteriorStart(None, f"the least-squares fit could not be integrated ({exc})", {})
     if not doc.get("converged"):
-        return PosteriorStart(None, "the least-squares fit did not converge", doc)
+        return PosteriorStart(doc, "the least-squares fit did not converge", doc)
     return PosteriorStart(doc, None, doc)
 
 

@@ -155,3 +155,50 @@ def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, 
     assert main(argv[:3] + ["3"] + argv[4:]) in (0, 3)
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["n_done"] == 3 and doc["run"]["n_reused"] == 2
+
+
+def test_a_replicate_starts_from_a_non_converged_fit_then_from_the_nominal_weights(tiny_plan, monkeypatch):
+    """Calibration replicates whose multiple fit stopped before converging (8 of 100 on
+    the built-in Basic Finner at --prior-scale 0.4) started from the nominal weights, where
+    the Laplace mode search fails. Now the fit's last iterate starts the posterior; if the
+    posterior fails from there, the nominal weights do, and the replicate says which."""
+    import bayesaero.calibrate.replicate as replicate
+    import bayesaero.fit.results as results
+    from bayesaero.bayes.laplace import LaplaceError
+    from bayesaero.calibrate.run import prepare
+
+    _, prior, quantities, truth0 = prepare(tiny_plan, free=FREE)
+    spec = replicate.ReplicateSpec(tiny_plan, prior, quantities, 0, 3, "laplace", 50, noise_only=True,
+                                   reference_truth=truth0)
+    real_start, real_posterior = results.posterior_start, replicate._posterior
+
+    def not_converged(fit):
+        start = real_start(fit)
+        return start._replace(reason="the least-squares fit did not converge")
+
+    monkeypatch.setattr(results, "posterior_start", not_converged)
+    starts = []
+
+    def posterior(spec, prepared, init, *args):
+        starts.append(init is not None)
+        return real_posterior(spec, prepared, init, *args)
+
+    monkeypatch.setattr(replicate, "_posterior", posterior)
+    doc = replicate.run_replicate(spec)
+    assert starts == [True] and doc["start"].startswith("last iterate of the least-squares fit")
+
+    def fails_from_the_iterate(spec, prepared, init, *args):
+        starts.append(init is not None)
+        if init is not None:
+            raise LaplaceError("the Hessian at the mode is not negative definite")
+        return real_posterior(spec, prepared, init, *args)
+
+    starts.clear()
+    monkeypatch.setattr(replicate, "_posterior", fails_from_the_iterate)
+    try:
+        doc = replicate.run_replicate(spec)
+    except LaplaceError as exc:  # the nominal start may fail as well: then it is noted
+        assert starts == [True, False] and any("nominal weights" in n for n in exc.__notes__)
+    else:
+        assert starts == [True, False] and doc["start"].startswith("nominal weights")
+        assert "its last iterate did not start the posterior: LaplaceError" in doc["start"]

@@ -131,8 +131,8 @@ def test_truths_follow_the_prior_and_the_launch_direction(tiny_plan):
 
 @pytest.mark.long
 def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, capsys):
-    """The command from a plan file: the files, the summary lines, a re-run that has nothing to do
-    and a larger --replicates that reuses the finished replicates."""
+    """The command from a plan file: the files, the summary lines, a re-run that has nothing to do,
+    a larger --replicates that reuses the finished replicates, and --retry-failed."""
     text = (builtin_plan_path("basic-finner")).read_text()
     head, *trials = text.split("[[trials]]")
     keep = [t for t in trials if 'id = "case1"' in t or 'id = "case5"' in t]
@@ -155,6 +155,17 @@ def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, 
     assert main(argv[:3] + ["3"] + argv[4:]) in (0, 3)
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["n_done"] == 3 and doc["run"]["n_reused"] == 2
+    # A failure is final; --retry-failed runs it again (and only it).
+    rep = out / "replicates" / "rep-00001.json"
+    stored = json.loads(rep.read_text())
+    rep.write_text(json.dumps(stored | {"status": "failed", "value": None, "reason": "RuntimeError: made to fail",
+                                        "kind": "task"}))
+    capsys.readouterr()
+    main(argv[:3] + ["3"] + argv[4:])
+    assert "complete (nothing to do" in capsys.readouterr().out
+    assert main(argv[:3] + ["3"] + argv[4:] + ["--retry-failed"]) in (0, 3)
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["n_done"] == 3 and doc["n_failed"] == 0 and doc["run"]["n_reused"] == 2
 
 
 def test_a_replicate_starts_from_a_non_converged_fit_then_from_the_nominal_weights(tiny_plan, monkeypatch):

@@ -51,6 +51,7 @@ import numpy as np
 
 from ..aero import AeroDescription, CoefficientTable
 from ..campaign import Campaign
+from ..dynamics import body_velocity, euler_to_dcm_EB
 from ..engine import RK4, TrialSolution
 from ..errors import InputError, IntegrationError, Problem
 from ..names import INITIAL_STATE_NAMES
@@ -77,8 +78,6 @@ def attitude_along(alpha: float, beta: float, phi: float, theta: float, psi: flo
     along the body x axis of attitude ``(phi, theta, psi)`` (the flight path kept, the body
     turned about an axis normal to it, so the roll changes only to second order).
     """
-    from ..dynamics import body_velocity, euler_to_dcm_EB
-
     v = np.asarray(body_velocity(1.0, alpha, beta), float)
     axis = np.cross([1.0, 0.0, 0.0], v)
     s, c = float(np.linalg.norm(axis)), float(v[0])
@@ -113,7 +112,7 @@ def transverse_start(stage1: OutputError, tid: str, fg: FirstGuess, trial) -> np
     if yaw is None:
         return th
     phi, theta, psi = (float(v) for v in fg.x0[6:9])
-    e = np.array([math.cos(theta) * math.cos(psi), math.cos(theta) * math.sin(psi), -math.sin(theta)])
+    e = np.asarray(euler_to_dcm_EB(phi, theta, psi), float)[:, 0]  # the line of fire (body x axis)
     H = np.asarray(trial.earth_field, float)
     h_perp = float(np.linalg.norm(H - (H @ e) * e))
     if h_perp <= 0.05 * float(np.linalg.norm(H)):

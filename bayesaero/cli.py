@@ -346,6 +346,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                 "chains": args.chains, "noise_only": args.noise_only, "seed": args.seed, "parameters": free,
                 "prior_scale": args.prior_scale, "wrong_noise_scale": args.wrong_noise_scale,
                 "wrong_prior_shift": args.wrong_prior_shift}
+    if args.importance is not None:  # only when given: runs made before the option resume unchanged
+        settings["importance"] = args.importance
     out = Path(args.out)
     command = _command(args)
     state = open_run(out, "calibrate", settings, force=args.force, command=command, seed=args.seed)
@@ -365,12 +367,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                             method=args.method, draws=args.draws, tune=args.tune, chains=args.chains,
                             noise_only=args.noise_only, scheduler=args.scheduler, workers=args.workers,
                             free=free, prior_scale=args.prior_scale, noise_scale=args.wrong_noise_scale,
-                            prior_shift_sd=args.wrong_prior_shift, retry_failed=args.retry_failed)
+                            prior_shift_sd=args.wrong_prior_shift, retry_failed=args.retry_failed,
+                            importance=args.importance)
     close_run(out)
     for k, c in doc["pooled"].items():
         if c.get("rate") is not None:
+            h = doc.get("pooled_hdi", {}).get(k, {}).get("rate")
             print(f"pooled 90 % coverage of the {k.replace('_', ' ')}: {c['rate']:.3f} "
-                  f"(binomial 95 % band [{c['band'][0]:.3f}, {c['band'][1]:.3f}])")
+                  f"(binomial 95 % band [{c['band'][0]:.3f}, {c['band'][1]:.3f}])"
+                  + (f"; of the draws' HDIs {h:.3f}" if h is not None else ""))
     for key, f in doc["failures"].items():
         print(f"failed: {key}: {f['reason']}", file=sys.stderr)
     print(f"{doc['n_done']} of {doc['n_replicates']} replicates finished, {doc['n_failed']} failed; verdict: "
@@ -597,6 +602,9 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
                    help="run the replicates that failed in an earlier run of this --out again (finished ones are "
                         "reused; failures are otherwise final)")
+    p.add_argument("--importance", choices=("diagnose", "resample"), default=None,
+                   help="Laplace: compare the Gaussian draws with the model's density (PSIS k-hat per replicate), "
+                        "or also resample them by their importance weights")
     _dask_options(p)
     _output_options(p)
     p.set_defaults(func=cmd_calibrate)

@@ -47,8 +47,12 @@ def _brief(doc: dict, wall: float) -> dict:
             "failures": doc["failures"], "verdict": doc["verdict"], "reasons": doc["reasons"],
             "pooled_coverage_90": {k: {kk: c[kk] for kk in ("rate", "interval", "band", "inside_band")}
                                    for k, c in doc["pooled"].items()},
+            "pooled_hdi_coverage_90": {k: {kk: c[kk] for kk in ("rate", "interval", "band", "inside_band")}
+                                       for k, c in doc.get("pooled_hdi", {}).items()},
             "outside_99_band": outside,
             "coverage_90": {n: q["coverage_90"]["rate"] for n, q in doc["quantities"].items()},
+            "hdi_coverage_90": {n: q["hdi_coverage_90"]["rate"] for n, q in doc["quantities"].items()
+                                if "hdi_coverage_90" in q},
             "p_value_pot_c": {n: q["uniformity"]["p_value"] for n, q in doc["quantities"].items()},
             "truths_redrawn": doc["truths_redrawn"]["count"], "fit_not_converged": doc["fit_not_converged"],
             "replicate_wall_s": doc["replicate_wall_s"], "run_wall_s": wall,
@@ -73,6 +77,8 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="result folders (default: a temporary folder)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "sbc.json")
     ap.add_argument("--retry-failed", action="store_true", help="run failed replicates of --work again")
+    ap.add_argument("--importance", choices=("diagnose", "resample"), default=None,
+                    help="Laplace: PSIS diagnostics per replicate, or importance-resampled draws")
     args = ap.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-sbc-"))
     result = {"command": "python benchmarks/bench_sbc.py " + " ".join(argv if argv is not None else sys.argv[1:]),
@@ -83,7 +89,7 @@ def main(argv=None) -> int:
     if args.laplace:
         t = time.perf_counter()
         doc = run_calibration(plan, work / "laplace", replicates=args.laplace, method="laplace", draws=200,
-                              scheduler="local", workers=args.workers, **common)
+                              scheduler="local", workers=args.workers, importance=args.importance, **common)
         result["laplace_basic_finner"] = _brief(doc, time.perf_counter() - t)
         write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")  # a part is kept
     if args.nuts:

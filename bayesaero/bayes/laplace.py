@@ -26,6 +26,13 @@ from .draws import prior_group, with_pooling_scales
 from .model import CampaignModel
 
 
+#: L-BFGS-B is started again from where it stopped while the largest |d logp / d z| exceeds
+#: this (whitened units: a mode found to 1e-3 sd moves a draw by nothing visible) ...
+RESTART_GRADIENT = 1e-2
+#: ... at most this many times.
+MAX_RESTARTS = 20
+
+
 class LaplaceError(RuntimeError):
     """The posterior mode could not be found or its Hessian is not negative definite."""
 
@@ -51,7 +58,7 @@ def _ravel(pymc_model: pm.Model):
 
 
 def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
-                 max_iter: int = 500, mode: str | None = None) -> xr.DataTree:
+                 max_iter: int = 500, mode: str | None = None, importance: str | None = None) -> xr.DataTree:
     """Laplace approximation of any PyMC model: its free variables and deterministics.
 
     Parameters
@@ -71,13 +78,22 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         ``"FAST_COMPILE"`` compiles nothing and evaluates the graph in Python (the engine
         Op runs its once-compiled kernel either way): the mode for many small models,
         such as calibration replicates, where compiling would cost more than evaluating.
+    importance : {None, "diagnose", "resample"}
+        Also evaluate the model's log density at every draw (one more gradient evaluation
+        each) and compare it with the Gaussian's: ``"diagnose"`` reports the Pareto k-hat of
+        the importance ratios (PSIS, ``arviz_stats``; below 0.7 the Gaussian is a usable
+        proposal for the posterior), their effective sample size and the mean log ratio;
+        ``"resample"`` also draws the returned draws again with their smoothed importance
+        weights (sampling-importance resampling: draws of the posterior, not of its
+        Gaussian approximation, as far as k-hat allows).
 
     Returns
     -------
     xarray.DataTree
         Groups ``posterior`` (chain 0, ``draws`` draws) and ``sample_stats`` (``lp``);
         attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
-        ``optimizer`` (scipy's message), ``smallest_curvature``.
+        ``optimizer`` (scipy's message), ``restarts``, ``smallest_curvature``; with
+        ``importance``: ``pareto_k``, ``importance_ess``, ``mean_log_ratio``, ``importance``.
 
     Raises
     ------
@@ -110,8 +126,23 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
             shift = v
         return -(v - shift), -g
 
-    x0 = ravel(point)
-    res = minimize(f, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": 1e-6})
+    res = minimize(f, ravel(point), jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": 1e-6})
+    restarts = 0
+    # The relative-reduction test is relative to the distance from the first density: from
+    # a far start (a fit that did not converge, logp ~ -1e9) L-BFGS-B stops after two
+    # iterations with gradients of 1e5 (calibration replicates 15, 23, 28, ...). A restart
+    # from where it stopped measures the reduction from there, and drops the curvature
+    # pairs of the far region.
+    while (restarts < MAX_RESTARTS and res.nit < max_iter and np.isfinite(res.fun) and res.fun < 1e29
+           and np.max(np.abs(res.jac)) > RESTART_GRADIENT):
+        res_shift, shift = shift, None
+        nxt = minimize(f, res.x, jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": 1e-6})
+        restarts += 1
+        # -logp = fun - shift, each result relative to the shift of its own run
+        if not (np.isfinite(nxt.fun) and nxt.fun - shift < res.fun - res_shift):
+            shift = res_shift
+            break
+        res = nxt
     if not np.isfinite(res.fun) or res.fun >= 1e29:
         raise LaplaceError(f"no finite posterior mode found ({res.message})")
     res.fun -= shift
@@ -129,7 +160,13 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
                            f"optimizer: {res.message}, {res.nit} iterations, largest |gradient| "
                            f"{np.max(np.abs(res.jac)):.3g}): the posterior is not Gaussian there; use NUTS")
     rng = np.random.default_rng(seed)
-    samples = x[None, :] + ((V / np.sqrt(w)) @ rng.standard_normal((n, draws))).T
+    eps = rng.standard_normal((n, draws))
+    samples = x[None, :] + ((V / np.sqrt(w)) @ eps).T
+    psis = {}
+    if importance is not None:
+        if importance not in ("diagnose", "resample"):
+            raise ValueError(f"importance must be None, 'diagnose' or 'resample', got {importance!r}")
+        samples, psis = _importance(samples, eps, logp_dlogp, unravel, -res.fun, rng, importance == "resample")
     names = [v.name for v in pymc_model.value_vars]
     outs = list(pymc_model.free_RVs) + list(pymc_model.deterministics)
     seen, keep = set(), []
@@ -159,12 +196,37 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
                                                                                           "draw": np.arange(draws)})
     tree = xr.DataTree.from_dict({"posterior": post, "sample_stats": stats})
     tree.attrs.update(method="laplace", map_logp=float(-res.fun), n_gradient=n_grad, optimizer=str(res.message),
-                      wall_time_s=time.perf_counter() - t0, smallest_curvature=float(w.min()))
+                      restarts=restarts, wall_time_s=time.perf_counter() - t0, smallest_curvature=float(w.min()), **psis)
     return tree
 
 
+def _importance(samples: np.ndarray, eps: np.ndarray, logp_dlogp, unravel, map_logp: float,
+                rng: np.random.Generator, resample: bool) -> tuple[np.ndarray, dict]:
+    """PSIS of the Gaussian draws against the model's density (see :func:`laplace_pymc`'s ``importance``)."""
+    from arviz_stats.base import array_stats
+
+    log_q = -0.5 * np.sum(eps**2, axis=0)  # the Gaussian's log density about its mode
+    log_p = np.array([float(logp_dlogp(unravel(s))[0]) for s in samples]) - map_logp
+    log_r = np.where(np.isfinite(log_p), log_p - log_q, -np.inf)
+    finite = np.isfinite(log_r)
+    floor = np.min(log_r[finite]) - 1e3 if finite.any() else 0.0
+    # psislw smooths the weights exp(-ary) (its use is leave-one-out, ary = log-likelihood)
+    lw, khat = array_stats.psislw(-np.where(finite, log_r, floor))
+    lw = np.where(finite, np.asarray(lw, float), -np.inf)
+    wts = np.exp(lw - np.max(lw))
+    wts /= wts.sum()
+    out = {"importance": "resample" if resample else "diagnose", "pareto_k": float(khat),
+           "importance_ess": float(1.0 / np.sum(wts**2)), "mean_log_ratio": float(np.mean(log_r[finite]) if finite.any()
+                                                                                  else -np.inf),
+           "outside_domain": int((~finite).sum())}
+    if resample:
+        samples = samples[rng.choice(samples.shape[0], size=samples.shape[0], p=wts)]
+    return samples, out
+
+
 def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
-            max_iter: int = 500, prior_draws: int = 0, mode: str | None = None) -> xr.DataTree:
+            max_iter: int = 500, prior_draws: int = 0, mode: str | None = None,
+            importance: str | None = None) -> xr.DataTree:
     """Laplace approximation of a campaign model built by :func:`~bayesaero.bayes.build_model`.
 
     :func:`laplace_pymc` of its PyMC model, with the pooling scales drawn from their
@@ -174,7 +236,7 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     Parameters
     ----------
     campaign_model : CampaignModel
-    draws, seed, fd_step, max_iter, mode
+    draws, seed, fd_step, max_iter, mode, importance
         As :func:`laplace_pymc`.
     prior_draws : int
         Also this many draws of the weights and initial states from their priors (group
@@ -186,7 +248,7 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
         :func:`laplace_pymc`'s tree, the posterior with ``tau_<p>``, and ``prior`` when asked.
     """
     tree = laplace_pymc(campaign_model.pymc_model, draws=draws, seed=seed, fd_step=fd_step, max_iter=max_iter,
-                        mode=mode)
+                        mode=mode, importance=importance)
     groups = {name: tree[name].to_dataset() for name in tree.children}
     groups["posterior"] = with_pooling_scales(campaign_model, groups["posterior"], seed)
     if prior_draws:

@@ -14,6 +14,9 @@ imported only in ``bayes/`` and ``report/`` (docs/ARCHITECTURE.md, rule 3):
 - :func:`uniformity`: a quantity's PIT values against U(0, 1): the simultaneous ECDF band
   of Säilynoja et al. (2022) (``arviz_stats.ecdf_utils.ecdf_pit``), whether the ECDF leaves
   it, and ArviZ's ``pot_c`` uniformity test p-value;
+- :func:`in_central`: whether the central interval of the draws' ranks holds the truth,
+  from its PIT (the coverage counted: exact for any number of draws, which the
+  highest-density interval of a few hundred draws is not);
 - :func:`coverage`: a coverage count with its Clopper-Pearson interval and the binomial
   band of counts a calibrated method gives.
 """
@@ -149,17 +152,40 @@ def uniformity(pit: np.ndarray, *, band_prob: float = 0.99, n_simulations: int =
             "p_value": float(np.asarray(p)), "band_prob": band_prob}
 
 
+def in_central(pit: np.ndarray, level: float) -> np.ndarray:
+    """Does the central ``level`` interval of the draws hold the truth? From the PIT values.
+
+    The truth lies inside the interval between the draws' ``(1 - level)/2`` and
+    ``(1 + level)/2`` rank quantiles exactly when its PIT does; the PIT is exactly uniform
+    for a calibrated method whatever the number of draws, so these hits are exactly
+    Bernoulli(``level``). The coverage of the simulation-based calibration is counted with
+    them. The highest-density interval of L draws (what ``estimates.json`` reports) is not
+    so: being the shortest of the draws' intervals it is too short on average, and holds
+    the truth of an exact Gaussian posterior 0.872 of the time at L = 200, 0.887 at 1000,
+    0.900 at 4000 (4000 trials each; ``test_sbc.py``).
+    """
+    u = np.asarray(pit, float)
+    return (u >= (1.0 - level) / 2.0) & (u <= (1.0 + level) / 2.0)
+
+
 def summarize_quantity(rows: list[Mapping[str, Any]], *, band_prob: float = 0.99, seed: int = 0) -> dict[str, Any]:
-    """One quantity over replicates: ranks, PITs, coverage of the 50 % and 90 % intervals, uniformity."""
+    """One quantity over replicates: ranks, PITs, coverage of the 50 % and 90 % intervals, uniformity.
+
+    ``coverage_50``, ``coverage_90``: of the central intervals of the draws' ranks
+    (:func:`in_central`: exact for any number of draws); ``hdi_coverage_50``,
+    ``hdi_coverage_90``: of the draws' highest-density intervals, as reported to users, with
+    their finite-draw shortfall (:func:`in_central`).
+    """
     pit = np.array([r["pit"] for r in rows], float)
     out = {"n": len(rows), "ranks": [int(r["rank"]) for r in rows], "n_draws": [int(r["n_draws"]) for r in rows],
            "pit": pit.tolist()}
     for level in LEVELS:
         key = f"in_{round(100 * level)}"
-        out[f"coverage_{round(100 * level)}"] = coverage(np.array([r[key] for r in rows], bool), level)
+        out[f"coverage_{round(100 * level)}"] = coverage(in_central(pit, level), level)
+        out[f"hdi_coverage_{round(100 * level)}"] = coverage(np.array([r[key] for r in rows], bool), level)
     out["uniformity"] = uniformity(pit, band_prob=band_prob, seed=seed)
     return out
 
 
-__all__ = ["LEVELS", "coverage", "draw_loglik", "loglik_at", "summarize_quantity", "thin_for_ranks", "truth_rank",
+__all__ = ["LEVELS", "coverage", "draw_loglik", "in_central", "loglik_at", "summarize_quantity", "thin_for_ranks", "truth_rank",
            "uniformity"]

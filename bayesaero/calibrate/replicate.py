@@ -87,6 +87,8 @@ class ReplicateSpec:
         As :func:`bayesaero.bayes.model.build_model`.
     reference_truth : Truth, optional
         The plan's truth (:func:`.truth.plan_truth`), needed with ``noise_only``.
+    importance : {None, "diagnose", "resample"}
+        Laplace: :func:`bayesaero.bayes.laplace.laplace_pymc`'s ``importance``.
     """
 
     plan: Plan
@@ -103,6 +105,7 @@ class ReplicateSpec:
     prior_shift_sd: float = 0.0
     noise: str = "auto"
     reference_truth: Truth | None = None
+    importance: str | None = None
 
 
 def _told_noise(campaign, scale: float):
@@ -147,9 +150,12 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
         cm = build_model(prepared, init=init, **model_kw)
         # No compilation: a replicate's model is new each time, and compiling it with numba
         # cost more than the whole optimization evaluated in Python.
-        tree = laplace(cm, draws=spec.draws, seed=post_seed, mode="FAST_COMPILE")
+        tree = laplace(cm, draws=spec.draws, seed=post_seed, mode="FAST_COMPILE", importance=spec.importance)
         post = tree["posterior"].to_dataset()
         sampler = {"optimizer": tree.attrs.get("optimizer"), "n_gradient": tree.attrs.get("n_gradient")}
+        if spec.importance is not None:
+            sampler |= {k: tree.attrs.get(k) for k in ("importance", "pareto_k", "importance_ess", "mean_log_ratio",
+                                                       "outside_domain")}
         return post, 1, draw_loglik(cm, post), sampler, cm
     import json
 

@@ -93,7 +93,7 @@ def run_calibration(
     draws: int = 200, tune: int = 200, chains: int = 2, noise_only: bool = False, seed: int = 0,
     scheduler: str = "local", workers: int | None = None, noise_scale: float = 1.0, prior_shift_sd: float = 0.0,
     noise: str = "auto", prior_scale: float = 1.0, free: Sequence[str] | None = None, progress: bool | Callable[[str], None] = True, indices: Sequence[int] | None = None,
-    provenance: Mapping[str, Any] | None = None, retry_failed: bool = False,
+    provenance: Mapping[str, Any] | None = None, retry_failed: bool = False, importance: str | None = None,
 ) -> dict[str, Any]:
     """Simulation-based calibration of the Bayesian multiple fit on a plan.
 
@@ -142,6 +142,10 @@ def run_calibration(
         Also run again the replicates that failed before (default: a stored failure is
         final, a deterministic one would fail the same way): after a change to the
         estimation that such failures motivated.
+    importance : {None, "diagnose", "resample"}
+        Laplace only: :func:`bayesaero.bayes.laplace.laplace_pymc`'s ``importance`` (each
+        replicate's PSIS k-hat in its ``sampler`` facts; "resample" ranks the truth among
+        importance-resampled draws).
 
     Returns
     -------
@@ -168,10 +172,15 @@ def run_calibration(
                 "noise_scale": noise_scale, "prior_shift_sd": prior_shift_sd, "noise": noise, "prior_scale": prior_scale,
                 "free": list(prior.free),
                 "model_revision": MODEL_REVISION, "schema": SCHEMA}
+    if importance is not None:  # only when given: the replicates of runs made before it keep their fingerprints
+        if method != "laplace" or importance not in ("diagnose", "resample"):
+            raise InputError(Problem("importance", f"is 'diagnose' or 'resample', with the Laplace method only "
+                                                   f"(got {importance!r} with {method!r})"))
+        settings["importance"] = importance
     todo = range(replicates) if indices is None else sorted(set(int(i) for i in indices if 0 <= int(i) < replicates))
     tasks = [Task(f"rep-{i:05d}", ReplicateSpec(plan, prior, quantities, i, seed, method, draws, tune, chains,
                                                noise_only, noise_scale, prior_shift_sd, noise,
-                                               truth0 if noise_only else None),
+                                               truth0 if noise_only else None, importance),
                   fingerprint(settings, i)) for i in todo]
     run = run_many(tasks, run_replicate, scheduler=scheduler, workers=workers, out_dir=out / "replicates",
                    progress=progress, label="calibrate", retry_failed=retry_failed)
@@ -248,12 +257,15 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
     Per quantity (:func:`bayesaero.bayes.sbc.summarize_quantity`): ranks, PIT values,
     coverage of the 50 % and 90 % intervals with Clopper-Pearson intervals and the
     binomial band of a calibrated method, the simultaneous ECDF band and the ``pot_c``
-    test. Pooled: the 90 % coverage of the shared weights and of the derived quantities.
+    test. Pooled: the 90 % coverage of the shared weights and of the derived quantities
+    (``pooled``: central rank intervals, :func:`bayesaero.bayes.sbc.in_central`, which the
+    verdict uses; ``pooled_hdi``: the draws' highest-density intervals, shown for what users
+    read, short by construction at a few hundred draws).
     ``verdict``: "calibrated" when both pooled coverages are inside their binomial 95 %
     bands, no quantity's rank ECDF leaves its simultaneous 99 % band and few replicates
     failed (:func:`verdict_of`).
     """
-    from ..bayes.sbc import coverage, summarize_quantity
+    from ..bayes.sbc import coverage, in_central, summarize_quantity
 
     done, failed = _read_replicates(out, replicates, settings)
     done.sort(key=lambda r: r["index"])
@@ -261,23 +273,30 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
     for j, name in enumerate(names):
         rows = [r["quantities"][name] for r in done if name in r.get("quantities", {})]
         per[name] = summarize_quantity(rows, band_prob=BAND_PROB, seed=j) | {"group": groups.get(name, "")}
-    pooled = {}
+    pooled, pooled_hdi = {}, {}
     for g, label in (("weight", "shared_weights"), ("derived", "derived_quantities")):
-        hits = [r["quantities"][n]["in_90"] for r in done for n in names
-                if groups.get(n) == g and n in r.get("quantities", {})]
-        pooled[label] = coverage(np.array(hits, bool), 0.9)
+        rows = [r["quantities"][n] for r in done for n in names if groups.get(n) == g and n in r.get("quantities", {})]
+        pooled[label] = coverage(in_central(np.array([q["pit"] for q in rows], float), 0.9), 0.9)
+        pooled_hdi[label] = coverage(np.array([q["in_90"] for q in rows], bool), 0.9)
     verdict, reasons = verdict_of(pooled, per, len(done), len(failed))
     timing = [r.get("timing_s", {}).get("total") for r in done]
     timing = [t for t in timing if isinstance(t, (int, float))]
     redrawn = sum(len(r.get("rejected_truths") or []) for r in done)
+    khat = np.array([r["sampler"]["pareto_k"] for r in done if (r.get("sampler") or {}).get("pareto_k") is not None])
     return {
         "schema": SCHEMA, "settings": dict(settings), "n_replicates": replicates, "n_done": len(done),
         "n_failed": len(failed), "failures": failed, "verdict": verdict, "reasons": reasons, "pooled": pooled,
+        "pooled_hdi": pooled_hdi,
         "band_prob": BAND_PROB,
         "quantities": per,
         "fit_not_converged": sum(not r["fit"]["converged"] for r in done),
         "truths_redrawn": {"count": redrawn, "why": "the flight of a truth drawn from the prior could not be "
                                                      "integrated (tumbling, stalling): drawn again"},
+        "importance": None if not khat.size else {
+            "n": int(khat.size), "pareto_k_median": float(np.median(khat)), "pareto_k_max": float(khat.max()),
+            "share_above_0.7": float(np.mean(khat > 0.7)),
+            "why": "PSIS k-hat of the Laplace draws against the model's density, per replicate: above 0.7 the "
+                   "Gaussian is no usable proposal for that posterior (Vehtari et al. 2024)"},
         "replicate_wall_s": {"mean": float(np.mean(timing)) if timing else None,
                              "median": float(np.median(timing)) if timing else None,
                              "total": float(np.sum(timing)) if timing else None},

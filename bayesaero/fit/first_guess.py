@@ -628,8 +628,13 @@ def first_guess(trial, vehicle, sigma_magnetometer: float, shape: str = "nominal
                 slopes["Clp"] = roll.Clp_slope
                 sources["Clp"] += ", with its Mach slope"
         else:
-            notes.append(f"roll fit gave Clp = {roll.Clp:.3g} >= 0; nominal value kept")
-    if roll.Cld is not None:
+            notes.append(f"roll fit gave Clp = {roll.Clp:.3g} >= 0; nominal value kept" +
+                         (f", and nominal Cld (the fit's {roll.Cld:.3g} came with that Clp)" if roll.Cld is not None
+                          else ""))
+    # Clp and Cld come from one fit of the spin history: a Cld whose Clp was refused is
+    # refused with it (calibration replicate 52 of prior scale 0.25: Cld -0.53 for a true
+    # 9.2 with Clp 1.09; the single fit then ended at reduced chi-square 4e4 and failed).
+    if roll.Cld is not None and (roll.Clp is None or roll.Clp < 0):
         coefficients["Cld"] = roll.Cld
         sources["Cld"] = "radial magnetometer phase (roll equation)"
         if roll.Cld_slope:

@@ -11,7 +11,10 @@ covering the flights (:class:`~bayesaero.fit.residuals.EnvelopePenalty`).
 Start. Every trial is first fitted alone (:class:`~bayesaero.fit.single.SingleFit`,
 automatic first guesses); its initial state is the start of the multiple fit, and its
 tabular coefficients are projected onto the polynomial weights
-(:func:`project_tabular`). Hand-given starts (``x0``, ``start``) override both.
+(:func:`project_tabular`). A single fit that missed its data (:func:`single_fit_matched`)
+gives neither: it is left out of the projection, and its trial's initial state is fitted
+again under the projected weights (:meth:`SingleFit.initial_state`). Hand-given starts
+(``x0``, ``start``) override both.
 
 Which weights (``parameters``). The thesis fits the weights that its identifiability
 analysis selects, and so does the default here (issue 12):
@@ -38,7 +41,7 @@ its start value and reported "not determined", never as a garbage number.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any, Sequence
 
 import numpy as np
@@ -54,11 +57,11 @@ from ..problem.priors import AeroPrior, aero_prior
 from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters, stated_parameters
 from .derived import cna_curve, residuals_of, stability_along, trial_costs
 from .residuals import EnvelopePenalty, OutputError, fit_selected, flight_ranges, state_grid
-from .single import X0_HALF_WIDTH, SingleFit, resolve_bounds, x_scales
+from .single import X0_HALF_WIDTH, SingleFit, TrialFit, resolve_bounds, x_scales
 from .uncertainty import DETERMINED, NOT_CONVERGED, aero_magnitudes, with_consider, with_held, x0_magnitudes
 
 def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str], *, n_points: int = 25,
-                    rcond: float = 1e-6) -> np.ndarray:
+                    rcond: float = 1e-6, skip: Collection[str] = ()) -> np.ndarray:
     """Project single-fit coefficients onto polynomial weights (start of the multiple fit).
 
     For every coefficient with free weights, the difference between each trial's
@@ -66,7 +69,9 @@ def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str
     (``n_points`` states: Mach and alpha_t), weighted by the single-fit sd, and fitted by
     the free weights in linear least squares. The solution of minimum norm (in units of
     the weights' expected magnitudes) is taken, so that a direction the single fits do not
-    inform (a Mach curvature from two Mach numbers) stays at ``aero``'s value.
+    inform (a Mach curvature from two Mach numbers) stays at ``aero``'s value. The trials
+    of ``skip`` are left out (single fits that did not match their data:
+    :func:`single_fit_matched`).
 
     Returns
     -------
@@ -89,7 +94,9 @@ def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str
         table = aero.tables[coef]
         mags = aero_magnitudes(aero, cols, mrange, at_max)
         A, b = [], []
-        for r in single.results_.values():
+        for tid, r in single.results_.items():
+            if tid in skip:
+                continue
             e = r.coefficients.get(coef)
             if not e or e.get("status") != DETERMINED or not e.get("sd"):
                 continue
@@ -113,6 +120,17 @@ def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str
 #: Largest reduced chi^2 of a converged multiple fit (weighted residuals about twice the
 #: noise); above it the fit reports "not converged" (a fit of the right model has about 1).
 MISFIT_CHI2 = 4.0
+
+
+def single_fit_matched(result: TrialFit) -> bool:
+    """Did a trial's single fit match its data (converged, reduced chi^2 at most :data:`MISFIT_CHI2`)?
+
+    One that did not (a wrong minimum of the yaw phase) has small sds about wrong values:
+    left in the projection of :func:`project_tabular`, it bends every Mach slope towards
+    itself (calibration replicate 14 of prior scale 0.25: case3 at reduced chi^2 7e4 gave
+    Clp1 = 243 against a true 6.2, and a start that flew no trial).
+    """
+    return bool(result.converged and result.uncertainty.reduced_chi2 <= MISFIT_CHI2)
 
 
 class MultipleFit:
@@ -286,15 +304,32 @@ class MultipleFit:
                 out[aero.parameter_names.index(k)] = float(v)
             return out
 
-        values = with_start(project_tabular(single, aero, free))
+        # Single fits that missed their data neither shape the start weights nor give their
+        # trial's start state (unless every one missed: then there is nothing better).
+        missed = [t for t, r in single.results_.items() if not single_fit_matched(r)]
+        if len(missed) == len(single.results_):
+            missed = []
+        values = with_start(project_tabular(single, aero, free, skip=missed))
+        start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
         x0 = {tid: single.results_[tid].x0.copy() for tid in campaign.trials}
+        for tid in missed:
+            r = single.results_[tid]
+            why = (f"the single fit of {tid} missed its data (reduced chi-square {r.uncertainty.reduced_chi2:.3g}"
+                   f"{'' if r.converged else ', not converged'})")
+            try:
+                x0[tid] = single.initial_state(campaign.trials[tid], start_aero,
+                                               {tid: launch[tid]} if tid in launch else {})
+            except IntegrationError as exc:
+                notes.append(f"{why}: left out of the start weights; no initial state flies them ({exc.reason}), "
+                             "so its single fit's state starts the multiple fit")
+            else:
+                notes.append(f"{why}: left out of the start weights, its initial state fitted again under them")
         for tid, table in (self.x0 or {}).items():
             for n, v in table.items():
                 x0[tid][INITIAL_STATE_NAMES.index(n)] = float(v)
         mrange, at_max = flight_ranges({t: r.solution for t, r in single.results_.items()})
         penalties = [EnvelopePenalty.on_grid(e, (max(mrange[0] - 0.05, 0.0), mrange[1] + 0.05), 1.1 * at_max)
                      for c, e in envelope.items() if any(split_parameter_name(n)[0] == c for n in free)]
-        start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
         for p in penalties:
             c = p.values(start_aero, values)
             if max(p.excess(c)) > 0:

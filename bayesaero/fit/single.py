@@ -424,20 +424,12 @@ class SingleFit:
             fg = replace(fg, coefficients={**fg.coefficients, **{c: nominal[c] for c in ("Cma", "Cmq") if c in nominal}})
         notes += list(fg.notes)
         aero, start = self._start_aero(vehicle, fg, tid)
-        x0 = fg.x0.copy()
-        for n, v in (self.x0 or {}).get(tid, {}).items():
-            x0[INITIAL_STATE_NAMES.index(n)] = float(v)
+        x0 = self._start_x0(fg, tid)
         mach = fg.mach_mean
 
         # Stage 1: initial state only.
-        x0_lo = {n: (x0[i] - w, x0[i] + w) for i, n in enumerate(INITIAL_STATE_NAMES) if (w := X0_HALF_WIDTH.get(n))}
-        x0_lo["V0"] = (0.8 * x0[0], 1.2 * x0[0])
         launch = {tid: LaunchDirection.of_trial(trial, self.launch_direction_sd_deg)} if self.launch_direction_sd_deg else {}
-        x0_defaults = {x0_parameter(tid, n): v for n, v in x0_lo.items()}
-        stage1 = OutputError([data], aero, [], {tid: x0}, solver=self.solver, launch=launch)
-        th = transverse_start(stage1, tid, fg, trial)
-        lo, hi = resolve_bounds(stage1.parameter_names, th, self._x0_bounds(tid), x0_defaults)
-        m1 = minimize(stage1, th, lo, hi, x_scales(x0_magnitudes(x0), self.x_scale), max_nfev=self.max_nfev)
+        stage1, m1, x0_defaults = self._fit_initial_state(trial, data, aero, fg, x0, launch)
         _, x0_map = stage1.unpack(m1.theta)
         x0 = x0_map[tid]
         iterations = m1.n_iterations
@@ -481,6 +473,47 @@ class SingleFit:
         env = [p.report(fitted, fitted.vector) for p in penalties]
         return TrialFit(tid, mach, float(np.degrees(at.mean())), x0, coefficients, unc, fitted, sol, data, m2, fg,
                         iterations, env, notes)
+
+    def _fit_initial_state(self, trial, data: TrialData, aero: AeroDescription, fg: FirstGuess, x0: np.ndarray,
+                           launch: Mapping[str, Any]) -> tuple[OutputError, Minimum, dict[str, tuple[float, float]]]:
+        """Stage 1: the initial state alone under ``aero``, from the grid start of :func:`transverse_start`.
+
+        Returns the problem, its minimum and the default x0 bounds (around ``x0``).
+        """
+        tid = trial.id
+        x0_lo = {n: (x0[i] - w, x0[i] + w) for i, n in enumerate(INITIAL_STATE_NAMES) if (w := X0_HALF_WIDTH.get(n))}
+        x0_lo["V0"] = (0.8 * x0[0], 1.2 * x0[0])
+        x0_defaults = {x0_parameter(tid, n): v for n, v in x0_lo.items()}
+        stage1 = OutputError([data], aero, [], {tid: x0}, solver=self.solver, launch=launch)
+        th = transverse_start(stage1, tid, fg, trial)
+        lo, hi = resolve_bounds(stage1.parameter_names, th, self._x0_bounds(tid), x0_defaults)
+        m1 = minimize(stage1, th, lo, hi, x_scales(x0_magnitudes(x0), self.x_scale), max_nfev=self.max_nfev)
+        return stage1, m1, x0_defaults
+
+    def initial_state(self, trial, aero: AeroDescription, launch: Mapping[str, Any] | None = None) -> np.ndarray:
+        """The trial's initial state (9,) fitted alone under the description ``aero`` (stage 1).
+
+        For a multiple fit whose start weights differ from those of the trial's own single
+        fit (:meth:`MultipleFit.fit`, a single fit that did not match its data). Starts
+        from the trial's first guess (:attr:`results_`) and the grid of
+        :func:`transverse_start`.
+
+        Raises
+        ------
+        IntegrationError
+            When no start of the grid flies under ``aero``.
+        """
+        r = self.results_[trial.id]
+        stage1, m1, _ = self._fit_initial_state(trial, r.data, aero, r.first_guess,
+                                                self._start_x0(r.first_guess, trial.id), dict(launch or {}))
+        return stage1.unpack(m1.theta)[1][trial.id]
+
+    def _start_x0(self, fg: FirstGuess, tid: str) -> np.ndarray:
+        """The first guess's initial state with the user's ``x0`` values put in."""
+        x0 = fg.x0.copy()
+        for n, v in (self.x0 or {}).get(tid, {}).items():
+            x0[INITIAL_STATE_NAMES.index(n)] = float(v)
+        return x0
 
     def _x0_bounds(self, tid: str) -> dict[str, tuple[float, float]]:
         out = {}

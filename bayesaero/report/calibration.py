@@ -113,10 +113,15 @@ def calibration_page(doc: Mapping[str, Any], figures: list[str]) -> str:
                  + (f"; DELIBERATELY WRONG MODEL: noise told x {s.get('noise_scale')}" if s.get("noise_scale") != 1.0 else "")
                  + (f"; DELIBERATELY WRONG PRIOR: truths shifted {s.get('prior_shift_sd')} sd" if s.get("prior_shift_sd") else "")
                  + ".</p>")
+    hdi_pooled = doc.get("pooled_hdi", {})
     rows = [(k.replace("_", " "), _cov(c), f"[{c['band'][0]:.3f}, {c['band'][1]:.3f}]" if c.get("band") else "—",
-             c.get("inside_band")) for k, c in doc["pooled"].items()]
+             c.get("inside_band"), _cov(hdi_pooled.get(k))) for k, c in doc["pooled"].items()]
     parts.append("<h2>Pooled 90 % coverage</h2>" + table(["quantities", "rate [95 % CI]", "binomial 95 % band",
-                                                            "inside"], rows))
+                                                            "inside", "HDI of the draws [95 % CI]"], rows)
+                 + "<p>Counted with the central interval of the draws' ranks (the truth's PIT between 0.05 and "
+                   "0.95), exact for any number of draws. The last column counts the highest-density intervals "
+                   "of the draws, as estimates.json reports them: the shortest interval of a few hundred draws "
+                   "is too short on average (an exact Gaussian posterior: 0.872 at 200 draws, 0.887 at 1000).</p>")
     rows = []
     for n, q in doc["quantities"].items():
         u = q["uniformity"]

@@ -213,3 +213,19 @@ def test_a_replicate_starts_from_a_non_converged_fit_then_from_the_nominal_weigh
     else:
         assert starts == [True, False] and doc["start"].startswith("nominal weights")
         assert "its last iterate did not start the posterior: LaplaceError" in doc["start"]
+
+
+def test_importance_diagnostics_are_recorded_per_replicate(tiny_plan, tmp_path):
+    """``importance="diagnose"``: each Laplace replicate records the PSIS k-hat of its draws
+    against the model's density, and calibration.json summarizes them; with NUTS the option
+    is refused before anything runs."""
+    with pytest.raises(InputError, match="importance"):
+        run_calibration(tiny_plan, tmp_path / "nuts", replicates=1, scheduler="none", progress=False,
+                        importance="diagnose", **(OPTIONS | {"method": "nuts"}))
+    assert not (tmp_path / "nuts" / "replicates").exists()
+    doc = run_calibration(tiny_plan, tmp_path / "is", replicates=1, scheduler="none", progress=False,
+                          importance="diagnose", **OPTIONS)
+    rep = _values(tmp_path / "is")["rep-00000"]["value"]
+    k = rep["sampler"]["pareto_k"]
+    assert rep["sampler"]["importance"] == "diagnose" and np.isfinite(k) and rep["sampler"]["importance_ess"] > 1
+    assert doc["importance"]["n"] == 1 and doc["importance"]["pareto_k_max"] == k

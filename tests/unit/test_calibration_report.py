@@ -26,6 +26,18 @@ def test_uniform_ranks_pass_and_too_narrow_intervals_fail():
     assert lo <= bad["coverage_90"]["rate"] <= hi < 0.8
 
 
+def test_rank_intervals_cover_exactly_where_the_hdi_of_200_draws_falls_short():
+    """An exact posterior (draws and truth from N(0, 1)), 4000 replicates of 200 draws: the
+    central rank interval's coverage is inside the binomial band of a calibrated method
+    (it is exactly Bernoulli(0.9)); the draws' shortest 90 % interval holds the truth about
+    0.87 of the time (measured 0.872 over 4000), so a check counting it would call this
+    method miscalibrated."""
+    rng = np.random.default_rng(11)
+    q = summarize_quantity(_rows(rng, 4000, 1.0))
+    assert q["coverage_90"]["inside_band"] and q["coverage_50"]["inside_band"], q["coverage_90"]
+    assert q["hdi_coverage_90"]["inside_band"] is False and q["hdi_coverage_90"]["interval"][1] < 0.89
+
+
 def test_coverage_band_and_interval():
     c = coverage(np.r_[np.ones(90, bool), np.zeros(10, bool)], 0.9)
     assert c["rate"] == 0.9 and c["inside_band"] and c["band"][0] < 0.9 < c["band"][1]

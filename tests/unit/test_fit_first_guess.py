@@ -161,3 +161,25 @@ def test_roll_fit_does_not_trade_the_spin_for_its_fin_cant_equilibrium(replicate
     assert fg.x0[3] == pytest.approx(896.67, rel=P0_REL)
     nominal = float(c.vehicle.aero.evaluate("Clp", fg.mach_mean, 0.0))
     assert abs(fg.coefficients["Clp"] - nominal) <= ROLL_COEFFICIENT_RANGE * max(abs(nominal), 1.0)
+
+
+def test_a_refused_clp_takes_its_cld_with_it(replicate_trial):
+    """Calibration replicate 52 (prior scale 0.25, seed 0), trial case4 cut to 0.3 s: 10.6 deg
+    of incidence at launch. The roll fit ends at Clp = 1.09 (refused: roll damping must damp)
+    with Cld = -0.53 for a true 9.2; that Cld came from the same fit of the spin and must be
+    refused with it (the nominal value, as for Clp)."""
+    from bayesaero.fit.first_guess import nominal_constants
+    from bayesaero.fit.single import _sigma_body
+    from bayesaero.problem import trial_data
+
+    weights = {"CD0": 1.497, "CD1": -0.4108, "CD2": 0.06926, "CLa0": 25.55, "CLa1": -6.367, "Clp0": -36.63,
+               "Clp1": 7.096, "Cld0": 15.56, "Cld1": -3.651, "Cma0": -77.92, "Cma1": 44.6, "Cma2": -7.794,
+               "Cmq0": -452.3, "Cmq1": 72.18}
+    x0 = [608.8957, 0.1195, 0.1412, 594.3107, 3.0799, 4.041, 0.0662, 0.1467, 0.0832]
+    c, trial = replicate_trial(weights, "case4", x0)
+    data = trial_data(trial, c.vehicle)
+    fg = first_guess(trial, c.vehicle, _sigma_body(trial, data.sigma_magnetometer), "nominal", dict(c.vehicle.envelopes))
+    assert any("Clp" in n and "nominal Cld" in n for n in fg.notes), fg.notes
+    nominal = nominal_constants(c.vehicle, fg.mach_mean)
+    assert fg.coefficients["Clp"] == pytest.approx(nominal["Clp"])
+    assert fg.coefficients["Cld"] == pytest.approx(nominal["Cld"])

@@ -289,10 +289,11 @@ def test_cli_fit_passes_no_clean_and_prints_the_summary(monkeypatch, tmp_path, c
 
 
 def test_clipped_channel_kept_does_not_crash_the_fit(clean, tmp_path_factory):
-    """With cleaning off, the clipped case5 spoils its single fit so that the projected
-    start tumbles case1: the multiple fit restarts from the nominal weights (said in the
-    notes), rejects the proposals that tumble, and says that it did not converge -- it
-    never stops with an integration error. The clipping stays named in the notes. Where the
+    """With cleaning off, the clipped case5 spoils its single fit (its projected weights
+    used to tumble case1): the multiple fit leaves that single fit out of its start weights
+    and fits case5's initial state again under them (said in the notes), and says that it
+    did not converge -- it never stops with an integration error. The clipping stays named
+    in the notes. Where the
     optimizer stops at a point whose residuals are far above the noise (reduced chi^2 above
     MISFIT_CHI2) that is reported as not converged too, never as a determined estimate."""
     tr = clean.trials["case5"]
@@ -301,7 +302,7 @@ def test_clipped_channel_kept_does_not_crash_the_fit(clean, tmp_path_factory):
     m[m[:, 2] >= rail, 2] = rail
     doc = fit(with_trials(clean, case5=with_mag(tr, values=m)), tmp_path_factory, "clipped_kept", clean=False)
     notes = " ".join(doc["notes"])
-    assert "started from the vehicle's nominal weights" in notes
+    assert "case5 missed its data" in notes
     assert "clipped" in notes and "NOT blanked" in notes
     assert doc["reduced_chi2"] > 4.0 and "not converged" in notes
     assert doc["converged"] is False and all(p["status"] == "not converged" for p in doc["parameters"].values()

@@ -31,6 +31,8 @@ from .model import CampaignModel
 RESTART_GRADIENT = 1e-2
 #: ... at most this many times.
 MAX_RESTARTS = 20
+#: The ``importance`` options of :func:`laplace_pymc` (None: neither).
+IMPORTANCE_MODES = ("diagnose", "resample")
 
 
 class LaplaceError(RuntimeError):
@@ -164,8 +166,8 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     samples = x[None, :] + ((V / np.sqrt(w)) @ eps).T
     psis = {}
     if importance is not None:
-        if importance not in ("diagnose", "resample"):
-            raise ValueError(f"importance must be None, 'diagnose' or 'resample', got {importance!r}")
+        if importance not in IMPORTANCE_MODES:
+            raise ValueError(f"importance must be None or one of {IMPORTANCE_MODES}, got {importance!r}")
         samples, psis = _importance(samples, eps, logp_dlogp, unravel, -res.fun, rng, importance == "resample")
     names = [v.name for v in pymc_model.value_vars]
     outs = list(pymc_model.free_RVs) + list(pymc_model.deterministics)
@@ -258,4 +260,4 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     return out
 
 
-__all__ = ["LaplaceError", "laplace", "laplace_pymc"]
+__all__ = ["IMPORTANCE_MODES", "LaplaceError", "laplace", "laplace_pymc"]

@@ -162,7 +162,7 @@ def in_central(pit: np.ndarray, level: float) -> np.ndarray:
     them. The highest-density interval of L draws (what ``estimates.json`` reports) is not
     so: being the shortest of the draws' intervals it is too short on average, and holds
     the truth of an exact Gaussian posterior 0.872 of the time at L = 200, 0.887 at 1000,
-    0.900 at 4000 (4000 trials each; ``test_sbc.py``).
+    0.900 at 4000 (4000 trials each; ``tests/unit/test_calibration_report.py``).
     """
     u = np.asarray(pit, float)
     return (u >= (1.0 - level) / 2.0) & (u <= (1.0 + level) / 2.0)

@@ -173,7 +173,9 @@ def run_calibration(
                 "free": list(prior.free),
                 "model_revision": MODEL_REVISION, "schema": SCHEMA}
     if importance is not None:  # only when given: the replicates of runs made before it keep their fingerprints
-        if method != "laplace" or importance not in ("diagnose", "resample"):
+        from ..bayes.laplace import IMPORTANCE_MODES
+
+        if method != "laplace" or importance not in IMPORTANCE_MODES:
             raise InputError(Problem("importance", f"is 'diagnose' or 'resample', with the Laplace method only "
                                                    f"(got {importance!r} with {method!r})"))
         settings["importance"] = importance

@@ -79,12 +79,17 @@ def main(argv=None) -> int:
     ap.add_argument("--retry-failed", action="store_true", help="run failed replicates of --work again")
     ap.add_argument("--importance", choices=("diagnose", "resample"), default=None,
                     help="Laplace: PSIS diagnostics per replicate, or importance-resampled draws")
+    ap.add_argument("--wrong-noise-scale", type=float, default=1.0,
+                    help="a deliberately wrong model, told this times the simulated noise (0.5: understated 2x)")
+    ap.add_argument("--wrong-prior-shift", type=float, default=0.0,
+                    help="a deliberately wrong prior: truths drawn with every free weight's prior mean moved by this many sds")
     args = ap.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-sbc-"))
     result = {"command": "python benchmarks/bench_sbc.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "workers": args.workers, "work": str(work)}
     common = dict(noise_only=args.noise_only, prior_scale=args.prior_scale, seed=0, progress=True,
-                  retry_failed=args.retry_failed)
+                  retry_failed=args.retry_failed, noise_scale=args.wrong_noise_scale,
+                  prior_shift_sd=args.wrong_prior_shift)
     plan = load_plan(builtin_plan_path("basic-finner"))
     if args.laplace:
         t = time.perf_counter()

@@ -24,6 +24,7 @@ import xarray as xr
 
 from .draws import prior_group, with_pooling_scales
 from .model import CampaignModel
+from .op import CampaignLogLik
 
 
 #: L-BFGS-B is started again from where it stopped while the largest |d logp / d z| exceeds
@@ -33,6 +34,10 @@ RESTART_GRADIENT = 1e-2
 MAX_RESTARTS = 20
 #: The ``importance`` options of :func:`laplace_pymc` (None: neither).
 IMPORTANCE_MODES = ("diagnose", "resample")
+#: Gaussian proposals per returned draw with ``importance="resample"``: the importance
+#: ESS of calibration replicates is about a third of the proposals (k-hat 0.4-0.6), so
+#: four per draw leave more distinct draws than are returned.
+RESAMPLE_PROPOSALS = 4
 
 
 class LaplaceError(RuntimeError):
@@ -60,7 +65,8 @@ def _ravel(pymc_model: pm.Model):
 
 
 def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
-                 max_iter: int = 500, mode: str | None = None, importance: str | None = None) -> xr.DataTree:
+                 max_iter: int = 500, mode: str | None = None, importance: str | None = None,
+                 proposals: int | None = None) -> xr.DataTree:
     """Laplace approximation of any PyMC model: its free variables and deterministics.
 
     Parameters
@@ -81,13 +87,18 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         Op runs its once-compiled kernel either way): the mode for many small models,
         such as calibration replicates, where compiling would cost more than evaluating.
     importance : {None, "diagnose", "resample"}
-        Also evaluate the model's log density at every draw (one more gradient evaluation
-        each) and compare it with the Gaussian's: ``"diagnose"`` reports the Pareto k-hat of
-        the importance ratios (PSIS, ``arviz_stats``; below 0.7 the Gaussian is a usable
-        proposal for the posterior), their effective sample size and the mean log ratio;
-        ``"resample"`` also draws the returned draws again with their smoothed importance
-        weights (sampling-importance resampling: draws of the posterior, not of its
-        Gaussian approximation, as far as k-hat allows).
+        Also evaluate the model's log density at Gaussian draws and compare it with the
+        Gaussian's: ``"diagnose"`` reports the Pareto k-hat of the importance ratios of the
+        returned draws (PSIS, ``arviz_stats``; below 0.7 the Gaussian is a usable proposal
+        for the posterior), their effective sample size and the mean log ratio;
+        ``"resample"`` draws ``proposals`` Gaussian draws and returns ``draws`` of them
+        drawn with their smoothed importance weights (sampling-importance resampling:
+        draws of the posterior, not of its Gaussian approximation, as far as k-hat
+        allows). The campaign log-likelihood is evaluated without its gradient (the
+        engine's value-only kernel, about a third of a gradient evaluation).
+    proposals : int, optional
+        Gaussian proposals of ``"resample"`` (default ``RESAMPLE_PROPOSALS * draws``);
+        ``"diagnose"`` uses the returned draws.
 
     Returns
     -------
@@ -95,7 +106,8 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         Groups ``posterior`` (chain 0, ``draws`` draws) and ``sample_stats`` (``lp``);
         attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
         ``optimizer`` (scipy's message), ``restarts``, ``smallest_curvature``; with
-        ``importance``: ``pareto_k``, ``importance_ess``, ``mean_log_ratio``, ``importance``.
+        ``importance``: ``pareto_k``, ``importance_ess``, ``mean_log_ratio``, ``importance``,
+        ``proposals``, ``distinct_draws``.
 
     Raises
     ------
@@ -161,14 +173,21 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         raise LaplaceError(f"the Hessian at the mode is not negative definite (smallest curvature {w.min():.3g}; "
                            f"optimizer: {res.message}, {res.nit} iterations, largest |gradient| "
                            f"{np.max(np.abs(res.jac)):.3g}): the posterior is not Gaussian there; use NUTS")
+    if importance is not None and importance not in IMPORTANCE_MODES:
+        raise ValueError(f"importance must be None or one of {IMPORTANCE_MODES}, got {importance!r}")
+    n_proposal = draws
+    if importance == "resample":
+        n_proposal = RESAMPLE_PROPOSALS * draws if proposals is None else int(proposals)
+        if n_proposal < draws:
+            raise ValueError(f"proposals ({n_proposal}) must be at least draws ({draws})")
     rng = np.random.default_rng(seed)
-    eps = rng.standard_normal((n, draws))
+    eps = rng.standard_normal((n, n_proposal))
     samples = x[None, :] + ((V / np.sqrt(w)) @ eps).T
     psis = {}
     if importance is not None:
-        if importance not in IMPORTANCE_MODES:
-            raise ValueError(f"importance must be None or one of {IMPORTANCE_MODES}, got {importance!r}")
-        samples, psis = _importance(samples, eps, logp_dlogp, unravel, -res.fun, rng, importance == "resample")
+        log_p = _value_logp(pymc_model, compile_kw)
+        samples, psis = _importance(samples, eps, lambda s: log_p(unravel(s)), -res.fun, rng, draws,
+                                    importance == "resample")
     names = [v.name for v in pymc_model.value_vars]
     outs = list(pymc_model.free_RVs) + list(pymc_model.deterministics)
     seen, keep = set(), []
@@ -202,13 +221,42 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     return tree
 
 
-def _importance(samples: np.ndarray, eps: np.ndarray, logp_dlogp, unravel, map_logp: float,
-                rng: np.random.Generator, resample: bool) -> tuple[np.ndarray, dict]:
+def _value_logp(pymc_model: pm.Model, compile_kw: dict):
+    """``point -> log density`` of the model, its campaign log-likelihood without gradient.
+
+    Each :class:`~.op.CampaignLogLik` output in the density's graph is replaced by an input
+    that its value-only kernel (:meth:`~.op.CampaignLogLik.loglik`) fills: the Op's
+    ``perform`` always integrates the sensitivities, which the density alone does not need.
+    """
+    import pytensor
+    from pytensor.graph.replace import clone_replace
+    from pytensor.graph.traversal import io_toposort
+
+    logp = pymc_model.logp()
+    names = [v.name for v in pymc_model.value_vars]
+    nodes = [a for a in io_toposort(pymc_model.value_vars, [logp]) if isinstance(a.op, CampaignLogLik)]
+    holders = [a.outputs[0].type() for a in nodes]
+    rest = clone_replace(logp, dict(zip((a.outputs[0] for a in nodes), holders)))
+    op_inputs = pytensor.function(pymc_model.value_vars, [i for a in nodes for i in a.inputs],
+                                  on_unused_input="ignore", **compile_kw)
+    density = pytensor.function(pymc_model.value_vars + holders, rest, on_unused_input="ignore", **compile_kw)
+
+    def log_p(point: dict) -> float:
+        args = [point[k] for k in names]
+        flat = op_inputs(*args) if nodes else []
+        lls = [a.op.loglik(*flat[3 * j:3 * j + 3]) for j, a in enumerate(nodes)]
+        return float(density(*args, *lls))
+
+    return log_p
+
+
+def _importance(samples: np.ndarray, eps: np.ndarray, log_density, map_logp: float, rng: np.random.Generator,
+                draws: int, resample: bool) -> tuple[np.ndarray, dict]:
     """PSIS of the Gaussian draws against the model's density (see :func:`laplace_pymc`'s ``importance``)."""
     from arviz_stats.base import array_stats
 
     log_q = -0.5 * np.sum(eps**2, axis=0)  # the Gaussian's log density about its mode
-    log_p = np.array([float(logp_dlogp(unravel(s))[0]) for s in samples]) - map_logp
+    log_p = np.array([log_density(s) for s in samples]) - map_logp
     log_r = np.where(np.isfinite(log_p), log_p - log_q, -np.inf)
     finite = np.isfinite(log_r)
     floor = np.min(log_r[finite]) - 1e3 if finite.any() else 0.0
@@ -220,15 +268,17 @@ def _importance(samples: np.ndarray, eps: np.ndarray, logp_dlogp, unravel, map_l
     out = {"importance": "resample" if resample else "diagnose", "pareto_k": float(khat),
            "importance_ess": float(1.0 / np.sum(wts**2)), "mean_log_ratio": float(np.mean(log_r[finite]) if finite.any()
                                                                                   else -np.inf),
-           "outside_domain": int((~finite).sum())}
+           "outside_domain": int((~finite).sum()), "proposals": int(samples.shape[0])}
     if resample:
-        samples = samples[rng.choice(samples.shape[0], size=samples.shape[0], p=wts)]
+        pick = rng.choice(samples.shape[0], size=draws, p=wts)
+        samples = samples[pick]
+        out["distinct_draws"] = int(np.unique(pick).size)
     return samples, out
 
 
 def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
             max_iter: int = 500, prior_draws: int = 0, mode: str | None = None,
-            importance: str | None = None) -> xr.DataTree:
+            importance: str | None = None, proposals: int | None = None) -> xr.DataTree:
     """Laplace approximation of a campaign model built by :func:`~bayesaero.bayes.build_model`.
 
     :func:`laplace_pymc` of its PyMC model, with the pooling scales drawn from their
@@ -238,7 +288,7 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     Parameters
     ----------
     campaign_model : CampaignModel
-    draws, seed, fd_step, max_iter, mode, importance
+    draws, seed, fd_step, max_iter, mode, importance, proposals
         As :func:`laplace_pymc`.
     prior_draws : int
         Also this many draws of the weights and initial states from their priors (group
@@ -250,7 +300,7 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
         :func:`laplace_pymc`'s tree, the posterior with ``tau_<p>``, and ``prior`` when asked.
     """
     tree = laplace_pymc(campaign_model.pymc_model, draws=draws, seed=seed, fd_step=fd_step, max_iter=max_iter,
-                        mode=mode, importance=importance)
+                        mode=mode, importance=importance, proposals=proposals)
     groups = {name: tree[name].to_dataset() for name in tree.children}
     groups["posterior"] = with_pooling_scales(campaign_model, groups["posterior"], seed)
     if prior_draws:
@@ -260,4 +310,4 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     return out
 
 
-__all__ = ["IMPORTANCE_MODES", "LaplaceError", "laplace", "laplace_pymc"]
+__all__ = ["IMPORTANCE_MODES", "RESAMPLE_PROPOSALS", "LaplaceError", "laplace", "laplace_pymc"]

@@ -9,10 +9,14 @@
    its data faults handled (:func:`bayesaero.campaign.faults.prepare_campaign`, as
    ``bayesaero fit`` and ``bayesaero sample`` do);
 2. the multiple fit of the model's free weights (:func:`bayesaero.fit.fit_campaign`)
-   starts the posterior, at its last iterate when it did not converge (then, should the
-   posterior fail from there, at the nominal weights); a fit whose start could not be
-   integrated is not used (the posterior starts from the nominal weights), as
-   ``bayesaero sample`` does: :func:`bayesaero.fit.results.posterior_start`;
+   starts the posterior. A replicate whose fit did not converge (or could not be
+   integrated) fails with :class:`FitNotConverged`, counted and reported with the fit's
+   note. ``bayesaero sample`` would go on from the fit's last iterate or the nominal weights
+   (:func:`bayesaero.fit.results.posterior_start`), but measured over 400 replicates of the
+   built-in Basic Finner at prior scale 0.25 no such start gave a posterior of the truth:
+   8 Laplace searches found no mode, and 4 found modes 4e4-4e5 nats of log-likelihood
+   below the truth's, with 22-24 of 24 quantities outside their 90 % intervals. Counted as
+   done they would bias the ranks without saying so;
 3. the Laplace approximation (:func:`bayesaero.bayes.laplace.laplace`) or NUTS
    (:func:`bayesaero.bayes.sample.sample`, chains one after the other in this process:
    a Dask worker is daemonic and may not fork chains).
@@ -38,6 +42,10 @@ from ..simulate import Plan
 from .truth import ReferencePrior, Truth, simulate_truth, state_dict
 
 METHODS = ("laplace", "nuts")
+
+
+class FitNotConverged(RuntimeError):
+    """The replicate's least-squares fit, which starts its posterior, did not converge."""
 #: Truths whose flight cannot be integrated (tumbling, stalling) are drawn again at most this often.
 MAX_REDRAWS = 20
 #: Name of the data-dependent quantity.
@@ -162,7 +170,7 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
     from ..bayes.sample import sample
 
     out = tmp / "posterior"
-    shutil.rmtree(out, ignore_errors=True)  # a start that failed before (the fit's last iterate)
+    shutil.rmtree(out, ignore_errors=True)
     tree = sample(prepared, out, draws=spec.draws, tune=spec.tune, chains=spec.chains, seed=post_seed,
                   init=init, cores=1, chain_processes=False, **model_kw)
     diag = json.loads((out / "diagnostics.json").read_text())
@@ -205,21 +213,15 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
         start = posterior_start(lambda: fit_campaign(prepared, "multiple", Path(tmp) / "fit", list(spec.prior.free))[1])
         fit_doc = start.fit
         timing["fit"] = time.perf_counter() - t
+        if start.reason is not None:
+            said = [n for n in fit_doc.get("notes", ()) if "not converged" in n or "does not fly" in n]
+            raise FitNotConverged(f"{start.reason}{': ' + '; '.join(said) if said else ''} (no posterior is started "
+                                  "from it)")
         ids = tuple(prepared.trials)
         model_kw = dict(free=list(spec.prior.free), x0_priors=spec.prior.state_priors(ids), noise=spec.noise,
                         priors=spec.prior.full_aero_prior if spec.prior.full_aero_prior is not None else "auto")
         t = time.perf_counter()
-        while True:
-            try:
-                post, thin, ll, sampler, cm = _posterior(spec, prepared, start.estimates, model_kw, post_seed, Path(tmp))
-                break
-            except Exception as exc:
-                fallback = start.without_iterate(f"{type(exc).__name__}: {exc}")
-                if fallback is None:
-                    # The failure's reason alone hides whether the least-squares start was usable.
-                    exc.add_note(f"the posterior started from the {start.origin}")
-                    raise
-                start = fallback
+        post, thin, ll, sampler, cm = _posterior(spec, prepared, start.estimates, model_kw, post_seed, Path(tmp))
         timing["posterior"] = time.perf_counter() - t
     order = [plan_ids.index(t) for t in cm.trial_ids]
     a = post["aero"].values[:, ::thin].reshape(-1, post["aero"].shape[-1])
@@ -241,7 +243,8 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
                   "sigma": {t: {"radar_m_s": float(truth.sigma[i, 0]), "magnetometer": float(truth.sigma[i, 1])}
                             for i, t in enumerate(plan_ids)}},
         "rejected_truths": rejected,
-        "fit": {"converged": bool(fit_doc.get("converged")), "iterations": fit_doc.get("iterations")},
+        "fit": {"converged": bool(fit_doc.get("converged")), "iterations": fit_doc.get("iterations"),
+                "notes": list(fit_doc.get("notes", ()))},
         "start": start.origin,
         "data_notes": report.notes(),
         "method": spec.method, "thin": thin, "sampler": sampler, "quantities": quantities, "timing_s": timing,

@@ -69,6 +69,17 @@ def residuals_of(data, solution) -> tuple[np.ndarray, np.ndarray]:
     return rv, rm
 
 
+def chi2_per_value(rv: np.ndarray, rm: np.ndarray) -> float:
+    """Mean squared residual in sigma units over a trial's radar and magnetometer values.
+
+    About 1 when the residuals are noise at the stated level; missing values (``nan``)
+    are left out. ``nan`` for a trial without values.
+    """
+    rv, rm = np.asarray(rv, float).ravel(), np.asarray(rm, float).ravel()
+    n = int(np.isfinite(rv).sum() + np.isfinite(rm).sum())
+    return float((np.nansum(rv * rv) + np.nansum(rm * rm)) / n) if n else float("nan")
+
+
 # --------------------------------------------------------------------------- CNa
 
 

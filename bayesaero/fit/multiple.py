@@ -55,7 +55,7 @@ from ..problem import LAUNCH_DIRECTION_SD_DEG, LaunchDirection, x0_parameter
 from ..problem.determined import determined_weights
 from ..problem.priors import AeroPrior, aero_prior
 from ..vehicle import DEFAULT_TERMS, check_parameters, default_parameters, stated_parameters
-from .derived import cna_curve, residuals_of, stability_along, trial_costs
+from .derived import chi2_per_value, cna_curve, residuals_of, stability_along, trial_costs
 from .residuals import EnvelopePenalty, OutputError, fit_selected, flight_ranges, state_grid
 from .single import X0_HALF_WIDTH, SingleFit, TrialFit, resolve_bounds, x_scales
 from .uncertainty import DETERMINED, NOT_CONVERGED, aero_magnitudes, with_consider, with_held, x0_magnitudes
@@ -115,6 +115,17 @@ def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str
         for n, dz, mg in zip(cols, z, mags):
             values[names.index(n)] += dz * mg
     return values
+
+
+def _trial_chi2(sel) -> dict[str, float]:
+    """Chi^2 per value of every trial at a fit's optimum (:func:`~.derived.chi2_per_value`)."""
+    ev = sel.problem.evaluate(sel.minimum.theta, sensitivities=False)
+    return {d.trial_id: chi2_per_value(*residuals_of(d, ev.solutions[d.trial_id])) for d in sel.data}
+
+
+def _sum_squares(sel) -> float:
+    """The objective of a fit at its optimum (sum of squared weighted residuals)."""
+    return float(np.sum(np.square(sel.minimum.evaluation.residual)))
 
 
 #: Largest reduced chi^2 of a converged multiple fit (weighted residuals about twice the
@@ -191,6 +202,11 @@ class MultipleFit:
     uncertainty_ : Uncertainty
     cost_ : dict trial id -> dict
         Per-sample costs (:func:`~bayesaero.fit.derived.trial_costs`).
+    trial_chi2_ : dict trial id -> float
+        Mean squared residual per value in sigma units
+        (:func:`~bayesaero.fit.derived.chi2_per_value`; about 1 at the stated noise).
+    misfit_trials_ : list of str
+        Trials whose ``trial_chi2_`` exceeds ``MISFIT_CHI2``: the fit is then not converged.
     JN_ : float
         Thesis eq. 4.1, ``sum_i J_i / N_i`` on the radar, (m/s)^2.
     noise_ : dict trial id -> (sigma_radar, sigma_magnetometer)
@@ -335,38 +351,91 @@ class MultipleFit:
             if max(p.excess(c)) > 0:
                 notes.append(f"the start of {p.coefficient} leaves its envelope {p.envelope.describe()} "
                              f"({c.min():.3g} ... {c.max():.3g}); the penalty pulls it in")
-        magnitude = dict(zip(free, aero_magnitudes(aero, free, mrange, at_max)))
-        for tid in campaign.trials:
-            magnitude.update(zip((x0_parameter(tid, n) for n in INITIAL_STATE_NAMES), x0_magnitudes(x0[tid])))
-        defaults = {}
-        for tid in campaign.trials:
-            for i, n in enumerate(INITIAL_STATE_NAMES):
-                w = X0_HALF_WIDTH.get(n)
-                if w:
-                    defaults[x0_parameter(tid, n)] = (x0[tid][i] - w, x0[tid][i] + w)
-            defaults[x0_parameter(tid, "V0")] = (0.8 * x0[tid][0], 1.2 * x0[tid][0])
+        weight_magnitude = dict(zip(free, aero_magnitudes(aero, free, mrange, at_max)))
 
-        def make_problem(free_now, data_now, x0_now):
-            return OutputError(data_now, start_aero, free_now, x0_now, solver=self.solver, launch=launch,
-                               penalties=penalties, sparse=self.sparse)
+        def run_selected(start_aero, x0, left_out=()):
+            magnitude = dict(weight_magnitude)
+            defaults = {}
+            for tid in campaign.trials:
+                magnitude.update(zip((x0_parameter(tid, n) for n in INITIAL_STATE_NAMES), x0_magnitudes(x0[tid])))
+                for i, n in enumerate(INITIAL_STATE_NAMES):
+                    w = X0_HALF_WIDTH.get(n)
+                    if w:
+                        defaults[x0_parameter(tid, n)] = (x0[tid][i] - w, x0[tid][i] + w)
+                defaults[x0_parameter(tid, "V0")] = (0.8 * x0[tid][0], 1.2 * x0[tid][0])
 
-        def run_selected():
-            return fit_selected(make_problem, data, free, x0, magnitude,
+            def make_problem(free_now, data_now, x0_now):
+                return OutputError(data_now, start_aero, free_now, x0_now, solver=self.solver, launch=launch,
+                                   penalties=penalties, sparse=self.sparse)
+
+            return fit_selected(make_problem, [d for d in data if d.trial_id not in left_out], free,
+                                {t: v for t, v in x0.items() if t not in left_out}, magnitude,
                                 lambda names, th: resolve_bounds(names, th, self.bounds, defaults),
                                 lambda mags: x_scales(mags, self.x_scale), max_nfev=self.max_nfev, rcond=self.rcond,
                                 max_relative_sd=self.max_relative_sd)
 
-        try:
-            sel = run_selected()
-        except IntegrationError as exc:
-            # The single fits' projection may not fly every trial (a bad single fit, e.g. on
-            # faulty data): start from the vehicle description instead; if that fails too,
-            # the start is an input problem and the error stands.
-            values = with_start(aero.vector)
-            start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
-            notes.append(f"the single fits' projection does not fly {exc.trial} ({exc.reason} at t = "
-                         f"{exc.time_s:.4g} s); the multiple fit started from the vehicle's nominal weights")
-            sel = run_selected()
+        def start_without(left_out):
+            """The other trials fitted from the projection, then the left-out trials'
+            initial states fitted under their weights: a start that flies them all."""
+            sel_o = run_selected(projected_aero, projected_x0, left_out)
+            vals_o, x0_o = sel_o.problem.unpack(sel_o.minimum.theta)
+            aero_o = aero.with_values(dict(zip(aero.parameter_names, vals_o)))
+            x0_new = {t: v.copy() for t, v in projected_x0.items()} | {t: np.array(v) for t, v in x0_o.items()}
+            for t in left_out:
+                x0_new[t] = single.initial_state(campaign.trials[t], aero_o, {t: launch[t]} if t in launch else {})
+            return aero_o, x0_new
+
+        # A trial's single-fit state belongs to its own weights: a slowly spinning trial
+        # near roll-yaw resonance tumbles under projected weights a little off (calibration
+        # replicates 17 and 177 of prior scale 0.25, case1 at p0 = 14-60 rad/s). Its state
+        # fitted again under the projection can land in a wrong minimum of the yaw phase
+        # (replicate 177: magnetometer chi^2 12.6), so the other trials are fitted first and
+        # its state is fitted under their weights.
+        projected_aero, projected_x0 = start_aero, {tid: v.copy() for tid, v in x0.items()}
+        left_out: list[str] = []
+        while True:
+            try:
+                sel = run_selected(start_aero, x0)
+                break
+            except IntegrationError as exc:
+                why = (f"the single fits' projection does not fly {exc.trial} ({exc.reason} at t = "
+                       f"{exc.time_s:.4g} s)")
+                if exc.trial in campaign.trials and exc.trial not in left_out and len(left_out) + 2 <= len(data):
+                    left_out.append(exc.trial)
+                    try:
+                        start_aero, x0 = start_without(left_out)
+                    except IntegrationError:
+                        pass
+                    else:
+                        notes.append(f"{why} from its single fit's initial state: the multiple fit started from a "
+                                     f"fit without {', '.join(left_out)}, whose initial state was then fitted under "
+                                     "its weights")
+                        continue
+                # Otherwise (a bad single fit, e.g. on faulty data) start from the vehicle
+                # description; if that fails too, the start is an input problem and the error stands.
+                values = with_start(aero.vector)
+                start_aero = aero.with_values(dict(zip(aero.parameter_names, values)))
+                notes.append(f"{why}; the multiple fit started from the vehicle's nominal weights")
+                sel = run_selected(start_aero, projected_x0)
+                break
+        # A trial left in a wrong minimum of its yaw phase although its single fit found the
+        # right one (calibration replicate 284 of prior scale 0.25: case1 at p0 = -1.7 rad/s,
+        # chi^2 per value 10, the others 1.0-1.1): the other trials fitted first, its state
+        # fitted under their weights, then all of them again; kept when it fits better.
+        misfit = [t for t, c in _trial_chi2(sel).items()
+                  if c > MISFIT_CHI2 and t not in missed and single_fit_matched(single.results_[t])]
+        if misfit and len(misfit) < len(data):
+            try:
+                again = run_selected(*start_without(misfit))
+            except IntegrationError:
+                again = None
+            better = again is not None and _sum_squares(again) < _sum_squares(sel)
+            notes.append(f"{', '.join(misfit)} misfit the data after the fit (chi^2 per value "
+                         f"{', '.join(f'{_trial_chi2(sel)[t]:.3g}' for t in misfit)}) although their single fits "
+                         f"matched: fitted again from a fit without them, "
+                         f"{'which fits better and was kept' if better else 'which did not fit better'}")
+            if better:
+                sel = again
         problem, m = sel.problem, sel.minimum
         vals, x0_fit = problem.unpack(m.theta)
         fitted = aero.with_values(dict(zip(aero.parameter_names, vals)))
@@ -398,18 +467,24 @@ class MultipleFit:
         self.covariance_ = unc.covariance
         self.correlation_ = unc.correlation
         self.sd_ = {n: unc.entry(n)["sd"] for n in free}
-        # An optimizer that stops at a point the model cannot fit (a local minimum, data
-        # faults left in) has converged to nothing a range engineer can use: the weighted
-        # residuals must be of the size of the noise.
-        self.misfit_ = bool(np.isfinite(unc.reduced_chi2) and unc.reduced_chi2 > MISFIT_CHI2)
-        self.converged_ = bool(m.converged and not self.misfit_)
-        # A fit that stopped early has no Cramer-Rao meaning: never call it "determined".
-        self.status_ = {n: self.entry(n)["status"] for n in free}
         self.x0_ = x0_fit
         self.data_ = {d.trial_id: d for d in sel.data}
         self.solutions_ = ev.solutions
         self.noise_ = {d.trial_id: (d.sigma_radar, d.sigma_magnetometer) for d in sel.data}
-        self.cost_ = {t: trial_costs(self.data_[t], *residuals_of(self.data_[t], s)) for t, s in self.solutions_.items()}
+        residuals = {t: residuals_of(self.data_[t], s) for t, s in self.solutions_.items()}
+        self.cost_ = {t: trial_costs(self.data_[t], *r) for t, r in residuals.items()}
+        self.trial_chi2_ = {t: chi2_per_value(*r) for t, r in residuals.items()}
+        # An optimizer that stops at a point the model cannot fit (a local minimum, data
+        # faults left in) has converged to nothing a range engineer can use: the weighted
+        # residuals must be of the size of the noise, in every trial. One trial in a wrong
+        # minimum of its yaw phase hides in the campaign's chi^2 (calibration replicates 177
+        # and 284 of prior scale 0.25: campaign chi^2 below the limit, posterior 4e4 nats
+        # below the truth's log-likelihood).
+        self.misfit_trials_ = [t for t, c in self.trial_chi2_.items() if np.isfinite(c) and c > MISFIT_CHI2]
+        self.misfit_ = bool((np.isfinite(unc.reduced_chi2) and unc.reduced_chi2 > MISFIT_CHI2) or self.misfit_trials_)
+        self.converged_ = bool(m.converged and not self.misfit_)
+        # A fit that stopped early has no Cramer-Rao meaning: never call it "determined".
+        self.status_ = {n: self.entry(n)["status"] for n in free}
         self.JN_ = float(sum(c["radar_per_sample"] for c in self.cost_.values()))
         self.n_iterations_ = sel.n_iterations
         self.nfev_ = m.nfev
@@ -426,6 +501,12 @@ class MultipleFit:
                          "domain) and were rejected")
         if not m.converged:
             notes.append(f"not converged: {m.message}")
+        elif self.misfit_ and not (unc.reduced_chi2 > MISFIT_CHI2):
+            worst = ", ".join(f"{t} {self.trial_chi2_[t]:.3g}" for t in self.misfit_trials_)
+            notes.append(f"not converged: the residuals of {', '.join(self.misfit_trials_)} are far larger than the "
+                         f"noise (chi^2 per value {worst}; > {MISFIT_CHI2:g}) while the campaign's reduced chi^2 is "
+                         f"{unc.reduced_chi2:.3g}: a wrong minimum for those trials (their yaw phase) or a data fault "
+                         "in them")
         elif self.misfit_:
             notes.append(f"not converged: the optimizer stopped at reduced chi^2 {unc.reduced_chi2:.3g} (> "
                          f"{MISFIT_CHI2:g}): the residuals are far larger than the noise, so this is no minimum of a "

@@ -249,13 +249,6 @@ class PosteriorStart(NamedTuple):
         where = "its last iterate" if self.estimates is not None else "the nominal weights"
         return f"{self.reason}: sampling started from {where}"
 
-    def without_iterate(self, why: str) -> "PosteriorStart | None":
-        """The start after the last iterate failed to start the posterior (``why``): the
-        nominal weights; None when this start was not an iterate (nothing left to try)."""
-        if self.estimates is None or self.reason is None:
-            return None
-        return PosteriorStart(None, f"{self.reason}; its last iterate did not start the posterior: {why}", self.fit)
-
 
 def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> PosteriorStart:
     """Run the multiple fit that starts (and scales) a posterior, and say where it starts.
@@ -265,8 +258,8 @@ def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> PosteriorStart:
     it at its last iterate, which is much nearer the posterior than the nominal weights
     (calibration replicates of the built-in Basic Finner at ``--prior-scale 0.4``: from
     the nominal weights, at log density about -2e9, the Laplace mode search stops within 2
-    iterations); a caller whose posterior then fails falls back to the nominal weights
-    (:meth:`PosteriorStart.without_iterate`). A fit whose start could not be integrated (a
+    iterations). Calibration replicates do not go on from such a start
+    (:class:`bayesaero.calibrate.replicate.FitNotConverged`). A fit whose start could not be integrated (a
     trial that tumbles from the automatic first guess) leaves the posterior to start from
     the vehicle's nominal weights, as ``bayesaero sample`` and calibration replicates both do.
 

@@ -168,51 +168,33 @@ def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, 
     assert doc["n_done"] == 3 and doc["n_failed"] == 0 and doc["run"]["n_reused"] == 2
 
 
-def test_a_replicate_starts_from_a_non_converged_fit_then_from_the_nominal_weights(tiny_plan, monkeypatch):
-    """Calibration replicates whose multiple fit stopped before converging (8 of 100 on
-    the built-in Basic Finner at --prior-scale 0.4) started from the nominal weights, where
-    the Laplace mode search fails. Now the fit's last iterate starts the posterior; if the
-    posterior fails from there, the nominal weights do, and the replicate says which."""
+def test_a_replicate_whose_fit_did_not_converge_fails_with_the_fits_note(tiny_plan, monkeypatch):
+    """A replicate whose multiple fit did not converge is counted as failed with the fit's
+    reason, and no posterior is started: over 400 replicates of the built-in Basic Finner
+    at prior scale 0.25, every posterior started from such a fit's last iterate or the
+    nominal weights either found no mode (8) or a wrong one (4, 22-24 of 24 quantities
+    outside their 90 % intervals), ranks that would bias the check unseen."""
     import bayesaero.calibrate.replicate as replicate
     import bayesaero.fit.results as results
-    from bayesaero.bayes.laplace import LaplaceError
     from bayesaero.calibrate.run import prepare
 
     _, prior, quantities, truth0 = prepare(tiny_plan, free=FREE)
     spec = replicate.ReplicateSpec(tiny_plan, prior, quantities, 0, 3, "laplace", 50, noise_only=True,
                                    reference_truth=truth0)
-    real_start, real_posterior = results.posterior_start, replicate._posterior
+    real_start = results.posterior_start
 
     def not_converged(fit):
         start = real_start(fit)
-        return start._replace(reason="the least-squares fit did not converge")
+        doc = dict(start.fit) | {"converged": False, "notes": ["not converged: made to stop"]}
+        return start._replace(reason="the least-squares fit did not converge", fit=doc)
 
     monkeypatch.setattr(results, "posterior_start", not_converged)
-    starts = []
-
-    def posterior(spec, prepared, init, *args):
-        starts.append(init is not None)
-        return real_posterior(spec, prepared, init, *args)
-
-    monkeypatch.setattr(replicate, "_posterior", posterior)
+    monkeypatch.setattr(replicate, "_posterior", lambda *a, **k: pytest.fail("no posterior may start"))
+    with pytest.raises(replicate.FitNotConverged, match="did not converge: not converged: made to stop"):
+        replicate.run_replicate(spec)
+    monkeypatch.undo()
     doc = replicate.run_replicate(spec)
-    assert starts == [True] and doc["start"].startswith("last iterate of the least-squares fit")
-
-    def fails_from_the_iterate(spec, prepared, init, *args):
-        starts.append(init is not None)
-        if init is not None:
-            raise LaplaceError("the Hessian at the mode is not negative definite")
-        return real_posterior(spec, prepared, init, *args)
-
-    starts.clear()
-    monkeypatch.setattr(replicate, "_posterior", fails_from_the_iterate)
-    try:
-        doc = replicate.run_replicate(spec)
-    except LaplaceError as exc:  # the nominal start may fail as well: then it is noted
-        assert starts == [True, False] and any("nominal weights" in n for n in exc.__notes__)
-    else:
-        assert starts == [True, False] and doc["start"].startswith("nominal weights")
-        assert "its last iterate did not start the posterior: LaplaceError" in doc["start"]
+    assert doc["fit"]["converged"] and doc["start"] == "least-squares fit" and isinstance(doc["fit"]["notes"], list)
 
 
 def test_importance_diagnostics_are_recorded_per_replicate(tiny_plan, tmp_path):

@@ -102,6 +102,23 @@ def test_model_compiles_in_numba_mode_without_object_mode_warning(campaign):
     assert {"trial", "parameter", "state", "channel"} <= set(pymc_model.coords)
 
 
+def test_laplace_value_only_density_equals_the_models_logp(campaign):
+    """The importance check's density (bayes.laplace._value_logp: the Op's value-only kernel
+    in place of its output) is the model's log density, at the initial point and at points
+    moved in every unconstrained direction (same steps and arithmetic: 1e-9 relative)."""
+    from bayesaero.bayes.laplace import _ravel, _value_logp
+
+    pymc_model = build_model(campaign, free=["CD0", "Cma0", "Cmq0"], hierarchical=True).pymc_model
+    log_p = _value_logp(pymc_model, {"mode": "FAST_COMPILE"})
+    full = pymc_model.compile_logp(mode="FAST_COMPILE")
+    point, ravel, unravel = _ravel(pymc_model)
+    rng = np.random.default_rng(0)
+    for scale in (0.0, 0.01, 0.1):
+        p = unravel(ravel(point) + scale * rng.standard_normal(ravel(point).size))
+        want = full(p)
+        assert np.isfinite(want) and log_p(p) == pytest.approx(want, rel=1e-9)
+
+
 def test_by_default_every_weight_is_sampled_and_a_list_holds_the_others(campaign):
     """Issue 12, item 2: the sampler carries every term of the vehicle's tables by default."""
     names = campaign.vehicle.aero.parameter_names

@@ -1,4 +1,4 @@
-"""The multiple fit's start when a single fit missed its data (fit/multiple.py).
+"""The multiple fit's start and its per-trial misfit (fit/multiple.py).
 
 Calibration replicate 14 (prior scale 0.25, seed 0) had one trial whose single fit ended in
 a wrong minimum (reduced chi-square 7e4, not converged) with small sds: projected with the
@@ -61,3 +61,78 @@ def test_a_missed_single_fit_shapes_neither_the_start_weights_nor_its_state(sing
     truth = campaign.truth.values
     z = {n: (fit.estimates_[n] - truth[n]) / fit.sd_[n] for n in FREE}
     assert max(abs(v) for v in z.values()) < Z_MAX, z
+
+
+def _state_off(single: SingleFit, tid: str) -> SingleFit:
+    """``single`` with trial ``tid``'s fitted initial state replaced by one that tumbles (a
+    0.5 rad incidence pitching at -400 rad/s), its fit still converged and matched: the
+    situation of calibration replicate 17, whose slow-spinning case1 flew with its own
+    single fit's weights but tumbled with the projected ones."""
+    r = single.results_[tid]
+    x0 = r.x0.copy()
+    x0[1], x0[4] = 0.5, -400.0
+    out = SingleFit()
+    out.results_ = {**single.results_, tid: dataclasses.replace(r, x0=x0)}
+    return out
+
+
+def test_a_state_that_does_not_fly_under_the_projection_is_fitted_under_the_others_fit(single_fits, short_finner_campaign):
+    campaign = short_finner_campaign
+    off = _state_off(single_fits, "case1")
+    assert single_fit_matched(off.results_["case1"])
+    fit = MultipleFit(FREE, single=off).fit(campaign)
+    assert any("does not fly case1" in n and "fit without case1" in n for n in fit.notes_), \
+        fit.notes_
+    assert not any("nominal weights" in n for n in fit.notes_), fit.notes_
+    assert fit.converged_, fit.message_
+    truth = campaign.truth.values
+    z = {n: (fit.estimates_[n] - truth[n]) / fit.sd_[n] for n in FREE}
+    assert max(abs(v) for v in z.values()) < Z_MAX, z
+
+
+
+def test_a_trial_left_in_a_wrong_minimum_is_fitted_again_from_the_others(single_fits, short_finner_campaign,
+                                                                          monkeypatch):
+    """Calibration replicate 284 (prior scale 0.25): the multiple fit ended with case1 at
+    chi^2 per value 10 (the others 1.0-1.1; the campaign's 2.85 below MISFIT_CHI2), a wrong
+    minimum of its yaw phase although its single fit had found the right one; fitted again
+    from a fit of the others, every weight came within 2.2 sd of the truth. Here the first
+    fit's case1 is reported at chi^2 10: the fit must fit case5 alone, case1's state under
+    its weights, then both, keep the better of the two fits and say so."""
+    import bayesaero.fit.multiple as multiple
+
+    real_fit, real_chi2, calls, reported = multiple.fit_selected, multiple._trial_chi2, [], []
+
+    def counted(*args, **kwargs):
+        calls.append(len(args[1]))
+        return real_fit(*args, **kwargs)
+
+    def case1_misfit_first(sel):
+        out = real_chi2(sel)
+        reported.append(dict(out))
+        return out | {"case1": 10.0} if len(reported) <= 2 else out
+
+    monkeypatch.setattr(multiple, "fit_selected", counted)
+    monkeypatch.setattr(multiple, "_trial_chi2", case1_misfit_first)
+    campaign = short_finner_campaign
+    fit = MultipleFit(FREE, single=single_fits).fit(campaign)
+    assert calls == [2, 1, 2], (calls, fit.notes_)  # both trials, case5 alone, both again
+    assert any(n.startswith("case1 misfit the data after the fit (chi^2 per value 10)") for n in fit.notes_), fit.notes_
+    assert fit.converged_ and not fit.misfit_trials_, (fit.message_, fit.trial_chi2_)
+    truth = campaign.truth.values
+    z = {n: (fit.estimates_[n] - truth[n]) / fit.sd_[n] for n in FREE}
+    assert max(abs(v) for v in z.values()) < Z_MAX, z
+
+
+def test_a_trial_chi2_above_the_limit_makes_the_fit_not_converged(single_fits, short_finner_campaign, monkeypatch):
+    """The campaign's reduced chi^2 can stay below MISFIT_CHI2 while one trial misfits
+    (replicate 177: case1 at 12.6 in a campaign at 3.28): the fit is then not converged and
+    its note names the trial."""
+    import bayesaero.fit.multiple as multiple
+
+    values = iter([1.0, 12.6])  # case1, case5
+    monkeypatch.setattr(multiple, "chi2_per_value", lambda rv, rm: next(values))
+    monkeypatch.setattr(multiple, "_trial_chi2", lambda sel: {d.trial_id: 1.0 for d in sel.data})
+    fit = MultipleFit(FREE, single=single_fits).fit(short_finner_campaign)
+    assert fit.misfit_trials_ == ["case5"] and not fit.converged_
+    assert any("residuals of case5 are far larger than the noise" in n for n in fit.notes_), fit.notes_

@@ -73,9 +73,8 @@ def test_predict_reads_the_initial_states(tmp_path, basic_finner_plan):
 
 def test_a_fit_that_cannot_start_the_posterior_says_why():
     """The multiple fit only starts a posterior: converged, its estimates; not converged, its
-    last iterate (and, should that fail, the nominal weights); not integrable (a trial
-    tumbling from the automatic first guess, as on calibration replicates of the built-in
-    Basic Finner), the nominal weights and the reason."""
+    last iterate; not integrable (a trial tumbling from the automatic first guess, as on
+    calibration replicates of the built-in Basic Finner), the nominal weights and the reason."""
     from bayesaero.errors import IntegrationError
     from bayesaero.fit.results import posterior_start
 
@@ -87,10 +86,6 @@ def test_a_fit_that_cannot_start_the_posterior_says_why():
     doc, note = start.estimates, start.note
     assert start.fit == {"converged": False} and doc == {"converged": False}
     assert "did not converge" in note and "its last iterate" in note and start.origin.startswith("last iterate")
-    nominal = start.without_iterate("LaplaceError: no finite posterior mode found")
-    assert nominal.estimates is None and nominal.fit == {"converged": False}
-    assert "nominal weights" in nominal.note and "LaplaceError" in nominal.origin
-    assert nominal.without_iterate("again") is None
 
     def tumbles():
         raise IntegrationError("case4", 0.327, "total angle of attack exceeded 90 deg (the model tumbles)")
@@ -98,7 +93,6 @@ def test_a_fit_that_cannot_start_the_posterior_says_why():
     start = posterior_start(tumbles)
     doc, note = start.estimates, start.note
     assert doc is None and "could not be integrated" in note and "case4" in note and "nominal weights" in note
-    assert start.without_iterate("anything") is None
 
 
 def test_sample_job_starts_from_the_nominal_weights_when_the_fit_tumbles(tmp_path, basic_finner_campaign, monkeypatch):

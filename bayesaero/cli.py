@@ -597,8 +597,8 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--wrong-noise-scale", dest="wrong_noise_scale", type=positive_number, default=1.0,
                    help="a deliberately wrong model: it is told this times the simulated noise (0.5: understated 2x)")
     p.add_argument("--wrong-prior-shift", dest="wrong_prior_shift", type=finite_number, default=0.0,
-                   help="a deliberately wrong prior: truths drawn with every free weight's prior mean moved by this "
-                        "many sds")
+                   help="a deliberately wrong prior: the model's prior has every free weight's mean this many sds "
+                        "below the one the truths are drawn from")
     p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
                    help="run the replicates that failed in an earlier run of this --out again (finished ones are "
                         "reused; failures are otherwise final)")

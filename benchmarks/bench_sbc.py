@@ -4,7 +4,8 @@
 Usage::
 
     python benchmarks/bench_sbc.py [--laplace N] [--nuts N] [--serial K] [--workers 2] [--out benchmarks/sbc.json]
-                                   [--work DIR] [--noise-only]
+                                   [--work DIR] [--noise-only] [--prior-scale F] [--importance resample]
+                                   [--retry-failed] [--wrong-noise-scale K] [--wrong-prior-shift S]
 
 1. **Laplace, built-in Basic Finner** (5 trials, 0.3 s, the fit's 14 weights): ``N``
    replicates (issue 13 asks at least 400) on a local cluster of ``--workers`` processes;
@@ -16,6 +17,11 @@ Usage::
    first ``--serial K`` of them (default all) with ``--scheduler none`` into a second
    folder: the wall times of the same K replicates both ways, their ratio, and whether
    the replicate documents are equal.
+
+``--wrong-noise-scale K`` / ``--wrong-prior-shift S`` run the same with a deliberately wrong
+model (told ``K`` times the simulated noise; truths drawn ``S`` prior sds off its prior):
+the check must then say "miscalibrated". ``--importance resample`` gives every Laplace
+replicate importance-resampled draws (PSIS k-hat recorded per replicate).
 
 Result folders (``--work``, default a temporary folder) are resumable: run again with the
 same options to finish an interrupted benchmark. ``benchmarks/sbc.json`` is written

@@ -38,6 +38,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import IntegrationError
+from ..problem.priors import AeroPrior
 from ..simulate import Plan
 from .truth import ReferencePrior, Truth, simulate_truth, state_dict
 
@@ -89,8 +90,11 @@ class ReplicateSpec:
         Noise the model is told, relative to the simulated one (1: the truth; 0.5: a
         deliberately wrong model that trusts the data twice as much).
     prior_shift_sd : float
-        Truths drawn from the prior with every free weight's mean moved by this many sds
-        (0: the model's prior; 2: a deliberately wrong prior).
+        The model's prior with every free weight's mean moved down by this many prior sds
+        while the truths come from the unmoved prior (0: the model's prior; 2: a deliberately
+        wrong prior, the simulation 2 sd above it). The model's prior moves, not the truths':
+        truths all 2 sd off in one direction make flights that tumble (every one of 20 draws
+        failed in the first 30 replicates, measured 2026-12-22).
     noise : {"auto", "estimate"}
         As :func:`bayesaero.bayes.model.build_model`.
     reference_truth : Truth, optional
@@ -137,14 +141,31 @@ def _draw_and_simulate(spec: ReplicateSpec, rng_truth, rng_noise) -> tuple[Truth
                 raise ValueError("noise_only needs the plan's truth (ReplicateSpec.reference_truth)")
             truth = spec.reference_truth
         else:
-            truth = spec.prior.draw(rng_truth, shift_sd=spec.prior_shift_sd)
+            truth = spec.prior.draw(rng_truth)
         try:
             return truth, simulate_truth(spec.plan, truth, rng_noise), rejected
         except IntegrationError as exc:
             if spec.noise_only:
                 raise
             rejected.append(str(exc))
-    raise IntegrationError(f"{MAX_REDRAWS} truths drawn from the prior could not be flown; last: {rejected[-1]}")
+            last = exc
+    raise IntegrationError(last.trial, last.time_s,
+                           f"{last.reason} (none of {MAX_REDRAWS} truths drawn from the prior could be flown)")
+
+
+def _told_prior(prior: AeroPrior | None, free: tuple[str, ...], shift_sd: float) -> AeroPrior | None:
+    """The model's prior with every free weight's mean moved by ``-shift_sd`` of its sds."""
+    if not shift_sd:
+        return prior
+    if prior is None:
+        raise ValueError("prior_shift_sd needs the reference prior's full aerodynamic prior "
+                         "(reference_prior(..., full_aero_prior=...))")
+    idx = [prior.names.index(n) for n in free]
+    mean = prior.mean.copy()
+    mean[idx] -= shift_sd * prior.sd[idx]
+    return AeroPrior(prior.names, mean, prior.cov,
+                     {n: s + (f"; mean moved {-shift_sd:+g} sd (calibrate --wrong-prior-shift)" if n in free else "")
+                      for n, s in prior.sources.items()})
 
 
 def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any], post_seed: int, tmp: Path):
@@ -219,7 +240,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
                                   "from it)")
         ids = tuple(prepared.trials)
         model_kw = dict(free=list(spec.prior.free), x0_priors=spec.prior.state_priors(ids), noise=spec.noise,
-                        priors=spec.prior.full_aero_prior if spec.prior.full_aero_prior is not None else "auto")
+                        priors=_told_prior(spec.prior.full_aero_prior, spec.prior.free, spec.prior_shift_sd) or "auto")
         t = time.perf_counter()
         post, thin, ll, sampler, cm = _posterior(spec, prepared, start.estimates, model_kw, post_seed, Path(tmp))
         timing["posterior"] = time.perf_counter() - t

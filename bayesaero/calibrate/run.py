@@ -117,8 +117,8 @@ def run_calibration(
         :func:`bayesaero.parallel.run_many`.
     noise_scale, prior_shift_sd : float
         A deliberately wrong model, to show that the check fails: the model is told
-        ``noise_scale`` times the simulated noise; truths come from the prior shifted by
-        ``prior_shift_sd`` sds in every free weight.
+        ``noise_scale`` times the simulated noise; its prior has every free weight's mean
+        ``prior_shift_sd`` sds below the one the truths are drawn from.
     noise : {"auto", "estimate"}
         The model's noise option; with "estimate" the truths' noise is drawn from its prior.
     prior_scale : float

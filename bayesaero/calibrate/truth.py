@@ -99,11 +99,10 @@ class ReferencePrior:
         order = [self.trial_ids.index(t) for t in (trial_ids or self.trial_ids)]
         return tuple(StatePrior(self.x0_mean[i].copy(), self.x0_sd[i].copy(), dict(self.x0_notes[i])) for i in order)
 
-    def _free_weights(self, rng: np.random.Generator, shift_sd: float) -> np.ndarray:
-        mean = self.prior_mean + shift_sd * np.sqrt(np.diag(self.prior_cov))
+    def _free_weights(self, rng: np.random.Generator) -> np.ndarray:
         tried = 0
         while tried < MAX_PROPOSALS:
-            batch = rng.multivariate_normal(mean, self.prior_cov, size=256, method="eigh")
+            batch = rng.multivariate_normal(self.prior_mean, self.prior_cov, size=256, method="eigh")
             tried += len(batch)
             full = np.tile(self.fixed_values, (len(batch), 1))
             full[:, self.free_index] = batch
@@ -132,9 +131,9 @@ class ReferencePrior:
                 return x[ok[0]]
         raise RuntimeError(f"no initial state of trial {self.trial_ids[i]} drawn within the launch direction")
 
-    def draw(self, rng: np.random.Generator, *, shift_sd: float = 0.0) -> Truth:
-        """A truth from the prior (``shift_sd``: every free weight's prior mean moved by that many sds)."""
-        values = self._free_weights(rng, shift_sd)
+    def draw(self, rng: np.random.Generator) -> Truth:
+        """A truth from the prior."""
+        values = self._free_weights(rng)
         n_t = len(self.trial_ids)
         per_trial = np.tile(values, (n_t, 1))
         deviations = {}

@@ -111,7 +111,7 @@ def calibration_page(doc: Mapping[str, Any], figures: list[str]) -> str:
                  + (", noise only (the plan's truth)" if s.get("noise_only") else ", truths from the prior")
                  + (f", prior sds x {s.get('prior_scale')}" if s.get("prior_scale") not in (None, 1, 1.0) else "")
                  + (f"; DELIBERATELY WRONG MODEL: noise told x {s.get('noise_scale')}" if s.get("noise_scale") != 1.0 else "")
-                 + (f"; DELIBERATELY WRONG PRIOR: truths shifted {s.get('prior_shift_sd')} sd" if s.get("prior_shift_sd") else "")
+                 + (f"; DELIBERATELY WRONG PRIOR: its means {s.get('prior_shift_sd')} sd below the truths' prior" if s.get("prior_shift_sd") else "")
                  + ".</p>")
     hdi_pooled = doc.get("pooled_hdi", {})
     rows = [(k.replace("_", " "), _cov(c), f"[{c['band'][0]:.3f}, {c['band'][1]:.3f}]" if c.get("band") else "—",

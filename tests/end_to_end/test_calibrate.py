@@ -129,6 +129,26 @@ def test_truths_follow_the_prior_and_the_launch_direction(tiny_plan):
     assert np.all(np.array([t.values[held] for t in truths]) == prior.fixed_values[held])
 
 
+def test_a_wrong_prior_moves_the_models_prior_not_the_truths(tiny_plan):
+    """``prior_shift_sd``: the model's prior means move down by that many sds in the free weights
+    only (held ones and the covariance unchanged, the move named in its sources); the truths
+    keep the unmoved prior (moved truths tumble: all 20 redraws failed, 2026-12-22)."""
+    from bayesaero.calibrate.replicate import _told_prior
+    from bayesaero.calibrate.run import prepare
+
+    _, prior, _, _ = prepare(tiny_plan, free=FREE)
+    full = prior.full_aero_prior
+    assert _told_prior(full, prior.free, 0.0) is full
+    told = _told_prior(full, prior.free, 2.0)
+    free = [full.names.index(n) for n in FREE]
+    held = [j for j in range(len(full.names)) if j not in free]
+    np.testing.assert_allclose(told.mean[free], full.mean[free] - 2.0 * full.sd[free], rtol=0, atol=1e-15)
+    assert np.array_equal(told.mean[held], full.mean[held]) and np.array_equal(told.cov, full.cov)
+    assert all("-2 sd" in told.sources[n] for n in FREE)
+    with pytest.raises(ValueError, match="full aerodynamic prior"):
+        _told_prior(None, prior.free, 2.0)
+
+
 @pytest.mark.long
 def test_calibrate_command_on_a_plan_file_writes_the_page_and_resumes(tmp_path, capsys):
     """The command from a plan file: the files, the summary lines, a re-run that has nothing to do,

@@ -19,7 +19,8 @@ Usage::
    the replicate documents are equal.
 
 ``--wrong-noise-scale K`` / ``--wrong-prior-shift S`` run the same with a deliberately wrong
-model (told ``K`` times the simulated noise; truths drawn ``S`` prior sds off its prior):
+model (told ``K`` times the simulated noise; or its prior's means ``S`` prior sds below the
+prior the truths are drawn from):
 the check must then say "miscalibrated". ``--importance resample`` gives every Laplace
 replicate importance-resampled draws (PSIS k-hat recorded per replicate).
 
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--wrong-noise-scale", type=float, default=1.0,
                     help="a deliberately wrong model, told this times the simulated noise (0.5: understated 2x)")
     ap.add_argument("--wrong-prior-shift", type=float, default=0.0,
-                    help="a deliberately wrong prior: truths drawn with every free weight's prior mean moved by this many sds")
+                    help="a deliberately wrong prior: the model told every free weight's prior mean this many sds below the truths' prior")
     args = ap.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-sbc-"))
     result = {"command": "python benchmarks/bench_sbc.py " + " ".join(argv if argv is not None else sys.argv[1:]),

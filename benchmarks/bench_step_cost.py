@@ -42,8 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-#: Calls per timed point, and the points: the start and these many perturbed ones.
-CALLS, PERTURBED, PERTURBATION = 20, 9, 0.3
+#: The timed points: the start and these many perturbed ones, this far in whitened units.
+PERTURBED, PERTURBATION = 9, 0.3
 
 
 def _prepared(name: str, work: Path):
@@ -67,14 +67,11 @@ def _prepared(name: str, work: Path):
     return campaign, estimates
 
 
-def _median_ms(fn, n: int = CALLS) -> float:
-    fn()
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(ts))
+def _median_ms(fn) -> float:
+    """Median wall time of ``fn()``, ms (:func:`bench_bayes._best`: one warm-up call, then 20)."""
+    from bench_bayes import _best
+
+    return 1e3 * _best(fn)
 
 
 def gradient_costs(name: str, work: Path) -> dict:

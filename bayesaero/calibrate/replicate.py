@@ -43,14 +43,14 @@ from ..simulate import Plan
 from .truth import ReferencePrior, Truth, simulate_truth, state_dict
 
 METHODS = ("laplace", "nuts")
-
-
-class FitNotConverged(RuntimeError):
-    """The replicate's least-squares fit, which starts its posterior, did not converge."""
 #: Truths whose flight cannot be integrated (tumbling, stalling) are drawn again at most this often.
 MAX_REDRAWS = 20
 #: Name of the data-dependent quantity.
 LOGLIK = "loglik"
+
+
+class FitNotConverged(RuntimeError):
+    """The replicate's least-squares fit, which starts its posterior, did not converge."""
 
 
 @dataclass(frozen=True)
@@ -160,12 +160,7 @@ def _told_prior(prior: AeroPrior | None, free: tuple[str, ...], shift_sd: float)
     if prior is None:
         raise ValueError("prior_shift_sd needs the reference prior's full aerodynamic prior "
                          "(reference_prior(..., full_aero_prior=...))")
-    idx = [prior.names.index(n) for n in free]
-    mean = prior.mean.copy()
-    mean[idx] -= shift_sd * prior.sd[idx]
-    return AeroPrior(prior.names, mean, prior.cov,
-                     {n: s + (f"; mean moved {-shift_sd:+g} sd (calibrate --wrong-prior-shift)" if n in free else "")
-                      for n, s in prior.sources.items()})
+    return prior.moved(free, -shift_sd, f"mean moved {-shift_sd:+g} sd (calibrate --wrong-prior-shift)")
 
 
 def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any], post_seed: int, tmp: Path):
@@ -235,7 +230,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
         fit_doc = start.fit
         timing["fit"] = time.perf_counter() - t
         if start.reason is not None:
-            said = [n for n in fit_doc.get("notes", ()) if "not converged" in n or "does not fly" in n]
+            said = list(fit_doc.get("notes", ()))
             raise FitNotConverged(f"{start.reason}{': ' + '; '.join(said) if said else ''} (no posterior is started "
                                   "from it)")
         ids = tuple(prepared.trials)

@@ -68,14 +68,13 @@ def prepare(plan: Plan, *, noise: str = "auto", prior_scale: float = 1.0, free: 
     sds (the model of every replicate and the truths share the scaled prior).
     """
     from ..bayes.model import build_model
-    from ..bayes.priors import AeroPrior, FlightEnvelope, aero_prior
+    from ..bayes.priors import FlightEnvelope, aero_prior
     from ..vehicle import default_parameters
 
     reference = simulate(plan, seed=REFERENCE_SEED)
     full = aero_prior(reference)
     if prior_scale != 1.0:
-        full = AeroPrior(full.names, full.mean, full.cov * prior_scale**2,
-                         {n: f"{s}; sd x {prior_scale:g} (calibrate --prior-scale)" for n, s in full.sources.items()})
+        full = full.scaled(prior_scale, f"sd x {prior_scale:g} (calibrate --prior-scale)")
     # Not the sampler's default (every weight): drawn from their wide priors, the incidence
     # terms make flights no range fires, on which the replicate's least-squares start fails
     # far more often than it already does (docs/BAYES.md, "Where the replicates fail").

@@ -118,14 +118,9 @@ def project_tabular(single: SingleFit, aero: AeroDescription, free: Sequence[str
 
 
 def _trial_chi2(sel) -> dict[str, float]:
-    """Chi^2 per value of every trial at a fit's optimum (:func:`~.derived.chi2_per_value`)."""
-    ev = sel.problem.evaluate(sel.minimum.theta, sensitivities=False)
-    return {d.trial_id: chi2_per_value(*residuals_of(d, ev.solutions[d.trial_id])) for d in sel.data}
-
-
-def _sum_squares(sel) -> float:
-    """The objective of a fit at its optimum (sum of squared weighted residuals)."""
-    return float(np.sum(np.square(sel.minimum.evaluation.residual)))
+    """Chi^2 per value of every trial at a fit's optimum (:func:`~.derived.chi2_per_value`),
+    from the residuals the optimizer ended with (no flight integrated again)."""
+    return {t: chi2_per_value(*r) for t, r in sel.problem.split(sel.minimum.evaluation.residual).items()}
 
 
 #: Largest reduced chi^2 of a converged multiple fit (weighted residuals about twice the
@@ -422,16 +417,17 @@ class MultipleFit:
         # right one (calibration replicate 284 of prior scale 0.25: case1 at p0 = -1.7 rad/s,
         # chi^2 per value 10, the others 1.0-1.1): the other trials fitted first, its state
         # fitted under their weights, then all of them again; kept when it fits better.
-        misfit = [t for t, c in _trial_chi2(sel).items()
+        chi2 = _trial_chi2(sel)
+        misfit = [t for t, c in chi2.items()
                   if c > MISFIT_CHI2 and t not in missed and single_fit_matched(single.results_[t])]
         if misfit and len(misfit) < len(data):
             try:
                 again = run_selected(*start_without(misfit))
             except IntegrationError:
                 again = None
-            better = again is not None and _sum_squares(again) < _sum_squares(sel)
+            better = again is not None and again.minimum.cost < sel.minimum.cost
             notes.append(f"{', '.join(misfit)} misfit the data after the fit (chi^2 per value "
-                         f"{', '.join(f'{_trial_chi2(sel)[t]:.3g}' for t in misfit)}) although their single fits "
+                         f"{', '.join(f'{chi2[t]:.3g}' for t in misfit)}) although their single fits "
                          f"matched: fitted again from a fit without them, "
                          f"{'which fits better and was kept' if better else 'which did not fit better'}")
             if better:

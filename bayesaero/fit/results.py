@@ -261,7 +261,7 @@ def posterior_start(fit: Callable[[], Mapping[str, Any]]) -> PosteriorStart:
     iterations). Calibration replicates do not go on from such a start
     (:class:`bayesaero.calibrate.replicate.FitNotConverged`). A fit whose start could not be integrated (a
     trial that tumbles from the automatic first guess) leaves the posterior to start from
-    the vehicle's nominal weights, as ``bayesaero sample`` and calibration replicates both do.
+    the vehicle's nominal weights (``bayesaero sample``; calibration replicates fail there too).
 
     Parameters
     ----------

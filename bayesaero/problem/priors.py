@@ -32,7 +32,7 @@ campaign inform CNa through the likelihood. A curve given at another c.g.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,6 +97,20 @@ class AeroPrior:
         """Marginal prior of some parameters."""
         idx = [self.names.index(n) for n in names]
         return AeroPrior(tuple(names), self.mean[idx], self.cov[np.ix_(idx, idx)], {n: self.sources.get(n, "") for n in names})
+
+    def scaled(self, factor: float, why: str) -> "AeroPrior":
+        """The same prior with every sd times ``factor``; ``why`` is added to every source."""
+        return AeroPrior(self.names, self.mean, self.cov * factor**2,
+                         {n: f"{s}; {why}" for n, s in self.sources.items()})
+
+    def moved(self, names: Sequence[str], sds: float, why: str) -> "AeroPrior":
+        """The prior with the means of ``names`` moved by ``sds`` of their own sds (the
+        covariance kept); ``why`` is added to their sources."""
+        idx = [self.names.index(n) for n in names]
+        mean = self.mean.copy()
+        mean[idx] += sds * self.sd[idx]
+        return AeroPrior(self.names, mean, self.cov,
+                         {n: f"{s}; {why}" if n in names else s for n, s in self.sources.items()})
 
     def draw(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` draws, shape (n, len(names))."""

@@ -90,3 +90,22 @@ def test_space_probe_envelope_and_pressure():
     far = v.aero.vector.copy()
     far[v.aero.parameter_names.index("Cmq0")] = 5.0
     assert envelope_pressure(e, far[None, :])["outside"] == 1.0
+
+
+def test_a_scaled_or_moved_prior_changes_only_what_it_says_and_names_it():
+    """``AeroPrior.scaled`` (calibrate --prior-scale) multiplies every sd, ``moved``
+    (calibrate --wrong-prior-shift) moves the named means by their own sds; both keep the
+    correlations and add the reason to the sources they change."""
+    from bayesaero.problem.priors import AeroPrior
+
+    cov = np.array([[4.0, 1.0], [1.0, 9.0]])
+    p = AeroPrior(("CD0", "Cmq0"), np.array([0.3, -200.0]), cov, {"CD0": "file", "Cmq0": "envelope"})
+    s = p.scaled(0.25, "sd x 0.25")
+    np.testing.assert_allclose(s.sd, 0.25 * p.sd)
+    np.testing.assert_array_equal(s.mean, p.mean)
+    assert s.sources == {"CD0": "file; sd x 0.25", "Cmq0": "envelope; sd x 0.25"}
+    m = p.moved(["Cmq0"], -2.0, "moved")
+    np.testing.assert_allclose(m.mean, [0.3, -206.0])
+    np.testing.assert_array_equal(m.cov, cov)
+    assert m.sources == {"CD0": "file", "Cmq0": "envelope; moved"}
+    np.testing.assert_array_equal(p.mean, [0.3, -200.0])  # the original is left as it was

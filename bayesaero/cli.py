@@ -188,7 +188,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
     settings = {"campaign": Path(args.campaign), "draws": args.draws, "tune": args.tune, "chains": args.chains,
                 "seed": args.seed, "sampler": args.sampler, "init": None if args.init is None else Path(args.init),
                 "likelihood": args.likelihood, "parameters": free, "predictive": args.predictive,
-                "adaptation": args.adaptation, "target_accept": args.target_accept}
+                "adaptation": args.adaptation, "target_accept": args.target_accept, "start": args.start}
     command = _command(args)
     campaign = _load(args.campaign)  # bad input is refused before --out is touched
     if isinstance(free, list):
@@ -204,7 +204,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
                       lambda: run_sample(campaign, out, draws=args.draws, tune=args.tune, chains=args.chains,
                                          seed=args.seed, sampler=args.sampler, init=args.init,
                                          likelihood=args.likelihood, free=free, predictive=args.predictive,
-                                         cores=args.cores, adaptation=args.adaptation,
+                                         cores=args.cores, adaptation=args.adaptation, start=args.start,
                                          command=command, **_given(target_accept=args.target_accept),
                                          progress=_progress_printer(args), progress_every_s=args.progress_every))
     print(json.dumps({k: diag[k] for k in diag if k in ("max_rhat", "min_ess_bulk", "divergences", "wall_time_s",
@@ -722,6 +722,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="nutpie mass-matrix adaptation; low_rank (the default) also learns correlations the "
                         "whitening leaves (docs/BAYES.md: on the built-in Basic Finner campaign, every weight "
                         "sampled, min ESS bulk 461 instead of 321 with diag)")
+    p.add_argument("--start", choices=["mode", "fit"], default="mode",
+                   help="where the chains start: at the posterior mode, whitened by its curvature (the default), "
+                        "or at the least-squares fit, whitened by the Gauss-Newton covariance there")
     p.add_argument("--target-accept", dest="target_accept", type=acceptance, default=None, metavar="A",
                    help="NUTS target acceptance (default 0.9, bayesaero.bayes.sample.TARGET_ACCEPT); raise it (0.95) when the diagnostics report "
                         "divergent transitions: smaller steps, longer trajectories")

@@ -17,13 +17,14 @@ the posterior presses against) use NUTS.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pymc as pm
 import xarray as xr
 
 from .draws import prior_group, with_pooling_scales
-from .model import CampaignModel
+from .model import CampaignModel, Whitening
 from .op import CampaignLogLik
 
 
@@ -64,59 +65,52 @@ def _ravel(pymc_model: pm.Model):
     return point, ravel, unravel
 
 
-def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
-                 max_iter: int = 500, mode: str | None = None, importance: str | None = None,
-                 proposals: int | None = None) -> xr.DataTree:
-    """Laplace approximation of any PyMC model: its free variables and deterministics.
+@dataclass(frozen=True)
+class PosteriorMode:
+    """The maximum a posteriori point of a PyMC model in its unconstrained space.
 
-    Parameters
+    Attributes
     ----------
-    pymc_model : pm.Model
-    draws : int
-        Draws from the Gaussian approximation (one chain).
-    seed : int
-    fd_step : float
-        Step of the central differences of the gradient, in the unconstrained space
-        (whitened: unit scale).
-    max_iter : int
-        L-BFGS-B iterations.
-    mode : str, optional
-        PyTensor compilation mode of the density, its gradient and the deterministics
-        (default PyTensor's, which compiles them with numba: tens of seconds per model).
-        ``"FAST_COMPILE"`` compiles nothing and evaluates the graph in Python (the engine
-        Op runs its once-compiled kernel either way): the mode for many small models,
-        such as calibration replicates, where compiling would cost more than evaluating.
-    importance : {None, "diagnose", "resample"}
-        Also evaluate the model's log density at Gaussian draws and compare it with the
-        Gaussian's: ``"diagnose"`` reports the Pareto k-hat of the importance ratios of the
-        returned draws (PSIS, ``arviz_stats``; below 0.7 the Gaussian is a usable proposal
-        for the posterior), their effective sample size and the mean log ratio;
-        ``"resample"`` draws ``proposals`` Gaussian draws and returns ``draws`` of them
-        drawn with their smoothed importance weights (sampling-importance resampling:
-        draws of the posterior, not of its Gaussian approximation, as far as k-hat
-        allows). The campaign log-likelihood is evaluated without its gradient (the
-        engine's value-only kernel, about a third of a gradient evaluation).
-    proposals : int, optional
-        Gaussian proposals of ``"resample"`` (default ``RESAMPLE_PROPOSALS * draws``);
-        ``"diagnose"`` uses the returned draws.
+    x : ndarray (n,)
+        The mode, value variables raveled in ``pymc_model.value_vars`` order (whitened
+        ``z``, then log-transformed scales).
+    logp : float
+        Log density there.
+    hessian : ndarray (n, n)
+        Of the log density (central differences of its gradient).
+    curvatures, axes : ndarray
+        Eigenvalues (all positive) and eigenvectors of ``-hessian``.
+    slices : dict
+        Value variable name -> its slice of ``x``.
+    n_gradient, restarts : int
+    message : str
+        scipy's L-BFGS-B message.
+    """
 
-    Returns
-    -------
-    xarray.DataTree
-        Groups ``posterior`` (chain 0, ``draws`` draws) and ``sample_stats`` (``lp``);
-        attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
-        ``optimizer`` (scipy's message), ``restarts``, ``smallest_curvature``; with
-        ``importance``: ``pareto_k``, ``importance_ess``, ``mean_log_ratio``, ``importance``,
-        ``proposals``, ``distinct_draws``.
+    x: np.ndarray
+    logp: float
+    hessian: np.ndarray
+    curvatures: np.ndarray
+    axes: np.ndarray
+    slices: dict[str, slice]
+    n_gradient: int
+    restarts: int
+    message: str
+
+
+def posterior_mode(pymc_model: pm.Model, *, fd_step: float = 1e-4, max_iter: int = 500,
+                   mode: str | None = None) -> PosteriorMode:
+    """The posterior mode and the Hessian there (L-BFGS-B from the model's initial point).
+
+    Parameters as :func:`laplace_pymc`.
 
     Raises
     ------
     LaplaceError
-        When the optimizer fails or the Hessian at the mode is not negative definite.
+        When the optimizer finds no finite density or the Hessian is not negative definite.
     """
     from scipy.optimize import minimize
 
-    t0 = time.perf_counter()
     point, ravel, unravel = _ravel(pymc_model)
     compile_kw = {} if mode is None else {"mode": mode}
     # One graph for the density and its gradient: the engine Op is evaluated once per point
@@ -173,6 +167,106 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         raise LaplaceError(f"the Hessian at the mode is not negative definite (smallest curvature {w.min():.3g}; "
                            f"optimizer: {res.message}, {res.nit} iterations, largest |gradient| "
                            f"{np.max(np.abs(res.jac)):.3g}): the posterior is not Gaussian there; use NUTS")
+    slices, k = {}, 0
+    for v in pymc_model.value_vars:
+        size = int(np.prod(np.shape(point[v.name])))
+        slices[v.name] = slice(k, k + size)
+        k += size
+    return PosteriorMode(x=x, logp=float(-res.fun), hessian=H, curvatures=w, axes=V, slices=slices,
+                         n_gradient=n_grad, restarts=restarts, message=str(res.message))
+
+
+def map_whitening(campaign_model: CampaignModel, *, mode: str | None = "FAST_COMPILE", fd_step: float = 1e-4,
+                  max_iter: int = 500) -> tuple[Whitening, PosteriorMode]:
+    """The whitening of ``campaign_model``'s sampled vector at its posterior mode.
+
+    The chains of :func:`~bayesaero.bayes.sample.sample` start where the least-squares fit
+    ended, whitened by the Gauss-Newton covariance there; but the fit has no priors, and
+    on short flights the priors move the posterior several of its sds away (an initial
+    angle of attack 7 posterior sds away on a 0.15 s calibration replicate, measured
+    2026-12-22), and the fit's sds and the Gauss-Newton correlations give a ``z`` whose
+    posterior covariance has eigenvalues up to 200. Here ``center`` is the mode and ``L``
+    the old factor times the Cholesky factor of the mode's marginal covariance of ``z``
+    (``-H^-1``, the z block): the posterior is then nearly ``N(0, I)`` in the new ``z``,
+    where NUTS needs neither a long warm-up nor a long trajectory.
+
+    Returns
+    -------
+    (Whitening, PosteriorMode)
+        Pass the whitening to :func:`~bayesaero.bayes.model.build_model` (``whitening=``,
+        with ``step_s`` of ``campaign_model``'s trials) for the same density re-whitened.
+    """
+    cm = campaign_model
+    w0 = cm.whitening
+    found = posterior_mode(cm.pymc_model, fd_step=fd_step, max_iter=max_iter, mode=mode)
+    sz = found.slices["z"]
+    cov = (found.axes / found.curvatures) @ found.axes.T
+    cz = 0.5 * (cov[sz, sz] + cov[sz, sz].T)
+    L = w0.L @ np.linalg.cholesky(cz)
+    center = w0.center + w0.L @ found.x[sz]
+    sigma = None
+    if "sigma_radar_log__" in found.slices:
+        sigma = np.column_stack([np.exp(found.x[found.slices["sigma_radar_log__"]]),
+                                 np.exp(found.x[found.slices["sigma_magnetometer_log__"]])])
+    return Whitening(center=center, L=L, sigma_start=sigma,
+                     source=f"posterior mode (from {w0.source}), whitened by its curvature"), found
+
+
+def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
+                 max_iter: int = 500, mode: str | None = None, importance: str | None = None,
+                 proposals: int | None = None) -> xr.DataTree:
+    """Laplace approximation of any PyMC model: its free variables and deterministics.
+
+    Parameters
+    ----------
+    pymc_model : pm.Model
+    draws : int
+        Draws from the Gaussian approximation (one chain).
+    seed : int
+    fd_step : float
+        Step of the central differences of the gradient, in the unconstrained space
+        (whitened: unit scale).
+    max_iter : int
+        L-BFGS-B iterations.
+    mode : str, optional
+        PyTensor compilation mode of the density, its gradient and the deterministics
+        (default PyTensor's, which compiles them with numba: tens of seconds per model).
+        ``"FAST_COMPILE"`` compiles nothing and evaluates the graph in Python (the engine
+        Op runs its once-compiled kernel either way): the mode for many small models,
+        such as calibration replicates, where compiling would cost more than evaluating.
+    importance : {None, "diagnose", "resample"}
+        Also evaluate the model's log density at Gaussian draws and compare it with the
+        Gaussian's: ``"diagnose"`` reports the Pareto k-hat of the importance ratios of the
+        returned draws (PSIS, ``arviz_stats``; below 0.7 the Gaussian is a usable proposal
+        for the posterior), their effective sample size and the mean log ratio;
+        ``"resample"`` draws ``proposals`` Gaussian draws and returns ``draws`` of them
+        drawn with their smoothed importance weights (sampling-importance resampling:
+        draws of the posterior, not of its Gaussian approximation, as far as k-hat
+        allows). The campaign log-likelihood is evaluated without its gradient (the
+        engine's value-only kernel, about a third of a gradient evaluation).
+    proposals : int, optional
+        Gaussian proposals of ``"resample"`` (default ``RESAMPLE_PROPOSALS * draws``);
+        ``"diagnose"`` uses the returned draws.
+
+    Returns
+    -------
+    xarray.DataTree
+        Groups ``posterior`` (chain 0, ``draws`` draws) and ``sample_stats`` (``lp``);
+        attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
+        ``optimizer`` (scipy's message), ``restarts``, ``smallest_curvature``; with
+        ``importance``: ``pareto_k``, ``importance_ess``, ``mean_log_ratio``, ``importance``,
+        ``proposals``, ``distinct_draws``.
+
+    Raises
+    ------
+    LaplaceError
+        When the optimizer fails or the Hessian at the mode is not negative definite.
+    """
+    t0 = time.perf_counter()
+    unravel = _ravel(pymc_model)[2]
+    compile_kw = {} if mode is None else {"mode": mode}
+    found = posterior_mode(pymc_model, fd_step=fd_step, max_iter=max_iter, mode=mode)
+    x, w, V, n = found.x, found.curvatures, found.axes, found.x.size
     if importance is not None and importance not in IMPORTANCE_MODES:
         raise ValueError(f"importance must be None or one of {IMPORTANCE_MODES}, got {importance!r}")
     n_proposal = draws
@@ -186,7 +280,7 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     psis = {}
     if importance is not None:
         log_p = _value_logp(pymc_model, compile_kw)
-        samples, psis = _importance(samples, eps, lambda s: log_p(unravel(s)), -res.fun, rng, draws,
+        samples, psis = _importance(samples, eps, lambda s: log_p(unravel(s)), found.logp, rng, draws,
                                     importance == "resample")
     names = [v.name for v in pymc_model.value_vars]
     outs = list(pymc_model.free_RVs) + list(pymc_model.deterministics)
@@ -213,11 +307,12 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         data[v.name] = (dims, arr)
     post = xr.Dataset(data, coords={"chain": [0], "draw": np.arange(draws),
                                     **{k: c for k, c in coords.items() if c is not None}})
-    stats = xr.Dataset({"lp": (("chain", "draw"), np.full((1, draws), -res.fun))}, coords={"chain": [0],
+    stats = xr.Dataset({"lp": (("chain", "draw"), np.full((1, draws), found.logp))}, coords={"chain": [0],
                                                                                           "draw": np.arange(draws)})
     tree = xr.DataTree.from_dict({"posterior": post, "sample_stats": stats})
-    tree.attrs.update(method="laplace", map_logp=float(-res.fun), n_gradient=n_grad, optimizer=str(res.message),
-                      restarts=restarts, wall_time_s=time.perf_counter() - t0, smallest_curvature=float(w.min()), **psis)
+    tree.attrs.update(method="laplace", map_logp=float(found.logp), n_gradient=found.n_gradient,
+                      optimizer=found.message, restarts=found.restarts, wall_time_s=time.perf_counter() - t0,
+                      smallest_curvature=float(w.min()), **psis)
     return tree
 
 
@@ -310,4 +405,5 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     return out
 
 
-__all__ = ["IMPORTANCE_MODES", "RESAMPLE_PROPOSALS", "LaplaceError", "laplace", "laplace_pymc"]
+__all__ = ["IMPORTANCE_MODES", "RESAMPLE_PROPOSALS", "LaplaceError", "PosteriorMode", "laplace", "laplace_pymc",
+           "map_whitening", "posterior_mode"]

@@ -103,6 +103,33 @@ POOLING_NU = 4.0
 
 
 @dataclass(frozen=True, eq=False)
+class Whitening:
+    """The affine map of the sampled vector, ``(weights, deviations, x0) = center + L z``.
+
+    :func:`build_model` computes it at the start point (the Gauss-Newton covariance there);
+    :func:`bayesaero.bayes.laplace.map_whitening` gives the one at the posterior mode with
+    the mode's own curvature, passed back to :func:`build_model` as ``whitening``.
+
+    Attributes
+    ----------
+    center : ndarray (n_free + n_deviation + 9 n_trial,)
+        Free weights (their units), hierarchy deviation coordinates, initial states per
+        trial (SI, rad), the order of ``latent``.
+    L : ndarray (n, n)
+        Lower-triangular factor of the covariance the sampler's ``z`` is whitened by.
+    sigma_start : ndarray (n_trial, 2), optional
+        Start of the estimated noise scales (radar m/s, magnetometer), where estimated.
+    source : str
+        Where the map comes from (recorded as the model's ``start_source``).
+    """
+
+    center: np.ndarray
+    L: np.ndarray
+    sigma_start: np.ndarray | None = None
+    source: str = ""
+
+
+@dataclass(frozen=True, eq=False)
 class CampaignModel:
     """The Bayesian multiple fit of one campaign as built: the PyMC model and what
     sampling and every summary of its draws need (returned by :func:`build_model`).
@@ -156,6 +183,8 @@ class CampaignModel:
     held_sources : dict
         Weight not sampled -> where its held value comes from (``fixed``, the start fit's
         estimate or what that fit held it at, the vehicle file's nominal value).
+    whitening : Whitening
+        The map from the sampler's ``z`` to the physical values.
     """
 
     pymc_model: pm.Model
@@ -183,6 +212,7 @@ class CampaignModel:
     launch_direction: np.ndarray
     nominal_sigma: np.ndarray
     held_sources: dict[str, str] = field(default_factory=dict)
+    whitening: Whitening | None = None
 
     @property
     def free_index(self) -> list[int]:
@@ -290,6 +320,29 @@ def laplace_covariance(trials: Sequence[TrialData], aero: AeroDescription, value
     return 0.5 * (C + C.T)
 
 
+def _start_whitening(trials, aero, values, x0, start_sigma, free_idx, prior, x0_sd, launch, extra, extra_sd, est,
+                     free, n_c):
+    """``(covariance, L, center)`` of the whitening at the start point (:func:`build_model`)."""
+    cov = laplace_covariance(trials, aero, values, x0, start_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
+                             launch, extra, extra_sd)
+    sds = parameter_sds(est) if est is not None else {}
+    if sds and set(free) <= set(sds):
+        # Trust the fit's marginal sds (same correlation structure) only when the fit
+        # estimated every sampled weight. Where the sampler frees weights the fit held, the
+        # fit's sds of the others are conditional on the held values, the Laplace
+        # correlations are not, and the mix is no covariance of anything: on the built-in
+        # Basic Finner campaign, all 24 weights sampled from the 14-weight fit, NUTS ran at
+        # tree depth 10 (one draw a minute).
+        sd_fit = np.sqrt(np.diag(cov)).copy()
+        for j, n in enumerate(free):
+            sd_fit[j] = sds[n]
+        d = np.sqrt(np.diag(cov))
+        cov = cov / np.outer(d, d) * np.outer(sd_fit, sd_fit)
+    L = np.linalg.cholesky(cov + 1e-12 * np.diag(np.diag(cov)))
+    center = np.concatenate([values[free_idx], np.zeros(n_c), x0.ravel()])
+    return cov, L, center
+
+
 def build_model(
     campaign: Campaign,
     *,
@@ -304,6 +357,7 @@ def build_model(
     envelope: bool = True,
     step_s: Mapping[str, float] | None = None,
     x0_priors: Sequence[StatePrior] | None = None,
+    whitening: Whitening | None = None,
 ) -> CampaignModel:
     """The Bayesian multiple fit of a campaign: its PyMC model and the decisions behind it.
 
@@ -342,6 +396,11 @@ def build_model(
         Simulation-based calibration (:mod:`bayesaero.calibrate`) passes the rule's
         result on a reference campaign, so that its truths and the model share one prior
         that does not depend on the replicate's data.
+    whitening : Whitening, optional
+        Center and factor of the sampled vector to use instead of the Gauss-Newton
+        covariance at the start point (:func:`bayesaero.bayes.laplace.map_whitening`: the
+        posterior mode and its curvature). With ``step_s`` from the model it was found on,
+        the density is that model's.
 
     Returns
     -------
@@ -420,6 +479,18 @@ def build_model(
             v = got.get(key)
             if getattr(t.noise, key) is None and isinstance(v, (int, float)) and math.isfinite(v) and v > 0:
                 start_sigma[i, cols] = float(v)
+    if whitening is not None:
+        n_expected = free_idx.size + 9 * len(trial_list)
+        wc = np.asarray(whitening.center, float)
+        if wc.ndim != 1 or wc.size < n_expected or np.shape(whitening.L) != (wc.size, wc.size):
+            raise ValueError(f"whitening: center of {wc.size} values and L of shape {np.shape(whitening.L)} for "
+                             f"{free_idx.size} free weights and {len(trial_list)} trials")
+        values[free_idx] = wc[:free_idx.size]
+        x0 = wc[wc.size - 9 * len(trial_list):].reshape(x0.shape).copy()
+        if whitening.sigma_start is not None:
+            start_sigma[:, :1] = np.asarray(whitening.sigma_start, float)[:, :1]
+            start_sigma[:, 1:] = np.asarray(whitening.sigma_start, float)[:, 1:2]
+        source = whitening.source or source
 
     trials = [TrialData.of_trial(t, vehicle, sigma_radar=start_sigma[i, 0], sigma_magnetometer=start_sigma[i, 1],
                                  x0=x0[i]).with_calibrated_step(aero, x0[i], values, step_s=(step_s or {}).get(t.id))
@@ -467,25 +538,17 @@ def build_model(
             for k in range(B.shape[1]):
                 extra.append((free.index(n), B[m_idx, k]))
                 extra_sd.append(tau_scale[n])
-    cov = laplace_covariance(trials, aero, values, x0, start_sigma, free_idx, np.linalg.inv(prior.cov), x0_sd,
-                             launch, extra, extra_sd)
-    sds = parameter_sds(est) if est is not None else {}
-    if sds and set(free) <= set(sds):
-        # Trust the fit's marginal sds (same correlation structure) only when the fit
-        # estimated every sampled weight. Where the sampler frees weights the fit held, the
-        # fit's sds of the others are conditional on the held values, the Laplace
-        # correlations are not, and the mix is no covariance of anything: on the built-in
-        # Basic Finner campaign, all 24 weights sampled from the 14-weight fit, NUTS ran at
-        # tree depth 10 (one draw a minute).
-        sd_fit = np.sqrt(np.diag(cov)).copy()
-        for j, n in enumerate(free):
-            sd_fit[j] = sds[n]
-        d = np.sqrt(np.diag(cov))
-        cov = cov / np.outer(d, d) * np.outer(sd_fit, sd_fit)
     n_f = free_idx.size
     n_c = len(extra)  # deviation coordinates, between the weights and the x0 in z
-    L = np.linalg.cholesky(cov + 1e-12 * np.diag(np.diag(cov)))
-    center = np.concatenate([values[free_idx], np.zeros(n_c), x0.ravel()])
+    if whitening is not None:
+        if whitening.center.size != n_f + n_c + x0.size:
+            raise ValueError(f"whitening: {whitening.center.size} values, the model samples {n_f + n_c + x0.size}")
+        L = np.asarray(whitening.L, float)
+        center = np.asarray(whitening.center, float).copy()
+        cov = L @ L.T
+    else:
+        cov, L, center = _start_whitening(trials, aero, values, x0, start_sigma, free_idx, prior, x0_sd, launch,
+                                          extra, extra_sd, est, free, n_c)
     scale = np.sqrt(np.diag(cov))
     scale_a, scale_x = scale[:n_f], scale[n_f + n_c:].reshape(x0.shape)
     envs = envelopes(vehicle, env) if envelope else []
@@ -546,7 +609,9 @@ def build_model(
         sigma=None if estimate_noise else nominal_sigma, envelopes=tuple(envs), hierarchy=hier,
         hierarchy_basis=bases, tau_scale=tau_scale, launch_direction=gun, nominal_sigma=nominal_sigma,
         mass_property_names=set_names, start_source=source, likelihood=likelihood,
-        held_sources=_held_sources(vehicle, free, fixed, est))
+        held_sources=_held_sources(vehicle, free, fixed, est),
+        whitening=Whitening(center=center, L=L, sigma_start=start_sigma[:, :2].copy() if estimate_noise else None,
+                            source=source))
 
 
 def _held_sources(vehicle: Vehicle, free: Sequence[str], fixed: Mapping[str, float] | None,

@@ -82,7 +82,10 @@ _FORKED: dict[str, Any] = {}
 TARGET_ACCEPT = 0.9
 
 #: Settings a chain checkpoint must share with the run that reuses it.
-CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "adaptation", "target_accept", "fingerprint")
+CHAIN_KEYS = ("draws", "tune", "seed", "sampler", "adaptation", "target_accept", "start", "fingerprint")
+
+#: Where :func:`sample`'s chains start (``start``).
+START_MODES = ("mode", "fit")
 
 
 def chain_path(chain_dir: str | Path, chain: int) -> Path:
@@ -205,6 +208,28 @@ def read_chain(chain_dir: str | Path, chain: int, tags: Mapping[str, Any]) -> di
         return {name: tree[name].to_dataset().load() for name in tree.children}
 
 
+def start_model(campaign: Campaign, init: Any, start: str, model_kwargs: Mapping[str, Any]
+                ) -> tuple[CampaignModel, str | None]:
+    """The model the chains sample, whitened at the fit or at the posterior mode (``start``).
+
+    Returns the model and, when the mode was asked for but not found, why (the chains
+    then start at the fit).
+    """
+    cm = build_model(campaign, init=init, **model_kwargs)
+    if start == "fit":
+        return cm, None
+    from .laplace import LaplaceError, map_whitening
+
+    try:
+        whitening, _ = map_whitening(cm)
+    except (LaplaceError, np.linalg.LinAlgError) as exc:
+        return cm, f"no posterior mode found, the chains start at the fit: {exc}"
+    # The steps of the first build: the density stays the one whose mode was found.
+    steps = {td.case.id: td.step_s for td in cm.trials}
+    kw = dict(model_kwargs) | {"step_s": steps}
+    return build_model(campaign, init=init, whitening=whitening, **kw), None
+
+
 def _sample_chains(pymc_model: pm.Model, kwargs: Mapping[str, Any], chains: int, seed: int, cores: int, *,
                    processes: bool, chain_dir: Path | None, tags: Mapping[str, Any],
                    progress: SamplingProgress | None = None) -> tuple[xr.DataTree, list[int]]:
@@ -266,7 +291,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
            prior_draws: int = 500,
            chain_processes: bool | None = None, chain_dir: str | Path | None = None, predictive: int = 0,
            provenance: Mapping[str, Any] | None = None, adaptation: str = "low_rank", target_accept: float = TARGET_ACCEPT,
-           **model_kwargs: Any) -> xr.DataTree:
+           start: str = "mode", **model_kwargs: Any) -> xr.DataTree:
     """Sample the posterior of a campaign.
 
     Parameters
@@ -311,6 +336,12 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     target_accept : float
         NUTS target acceptance (default :data:`TARGET_ACCEPT`, 0.9; the samplers' own
         default is 0.8); higher means smaller steps and fewer divergences.
+    start : {"mode", "fit"}
+        Where the chains start and how ``z`` is whitened: at the posterior mode with its
+        curvature (:func:`~.laplace.map_whitening`, found from the fit's start; default),
+        or at ``init`` (the least-squares fit) with the Gauss-Newton covariance there. When
+        no mode is found the chains start at the fit, and the ``warnings`` of
+        ``diagnostics.json`` say why; its ``start`` says where they started.
     **model_kwargs
         Passed to :func:`build_model` (``free``, ``fixed``, ``likelihood``, ``hierarchical`` ...).
 
@@ -320,7 +351,9 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     """
     if sampler not in ("nutpie", "pymc"):
         raise ValueError(f"sampler must be 'nutpie' or 'pymc', got {sampler!r}")
-    cm = build_model(campaign, init=init, **model_kwargs)
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {', '.join(START_MODES)}, got {start!r}")
+    cm, start_note = start_model(campaign, init, start, model_kwargs)
     n_cores = cores or min(chains, os.cpu_count() or 1)
     if chain_processes is None:
         chain_processes = chains > 1 and n_cores > 1
@@ -329,7 +362,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     if adaptation not in ("diag", "low_rank"):
         raise ValueError(f"adaptation must be 'diag' or 'low_rank', got {adaptation!r}")
     tags = {"draws": draws, "tune": tune, "seed": seed, "sampler": sampler, "adaptation": adaptation,
-            "target_accept": target_accept,
+            "target_accept": target_accept, "start": start,
             "fingerprint": fingerprint(campaign, cm, model_kwargs)}
     t_start = time.perf_counter()
     kwargs = dict(draws=draws, tune=tune, nuts_sampler=sampler, progressbar=False,
@@ -363,6 +396,9 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     diag["envelope_pressure"] = envelope_pressures(cm, post)
     diag["converged"], diag["problems"], diag["warnings"] = convergence(diag, chains)
     diag["resumed_chains"] = resumed
+    diag["start"] = cm.start_source
+    if start_note:
+        diag["warnings"] = list(diag.get("warnings") or []) + [start_note]
     diag["settings"] = {k: (v if k != "fingerprint" else str(v)) for k, v in tags.items()} | {"chains": chains}
     if check is not None:
         diag["predictive_coverage_90"] = check["coverage"]

@@ -188,10 +188,10 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
     out = tmp / "posterior"
     shutil.rmtree(out, ignore_errors=True)
     tree = sample(prepared, out, draws=spec.draws, tune=spec.tune, chains=spec.chains, seed=post_seed,
-                  init=init, cores=1, chain_processes=False, **model_kw)
+                  init=init, cores=1, chain_processes=False, start="mode", **model_kw)
     diag = json.loads((out / "diagnostics.json").read_text())
     sampler = {k: diag.get(k) for k in ("max_rhat", "min_ess_bulk", "min_ess_tail", "divergences",
-                                        "divergence_fraction", "converged")}
+                                        "divergence_fraction", "converged", "start")}
     cm = build_model(prepared, init=init, **model_kw)  # the same model, for the truth's log-likelihood
     post = tree["posterior"].to_dataset()
     return post, thin_for_ranks(post), tree["log_likelihood"]["loglik"].values.sum(axis=-1), sampler, cm

@@ -171,6 +171,8 @@ def run_calibration(
                 "noise_scale": noise_scale, "prior_shift_sd": prior_shift_sd, "noise": noise, "prior_scale": prior_scale,
                 "free": list(prior.free),
                 "model_revision": MODEL_REVISION, "schema": SCHEMA}
+    if method == "nuts":  # chains started at the posterior mode since 2026-12-22 (bayes.sample.start_model)
+        settings["start"] = "mode"
     if importance is not None:  # only when given: the replicates of runs made before it keep their fingerprints
         from ..bayes.laplace import IMPORTANCE_MODES
 

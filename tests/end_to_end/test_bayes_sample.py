@@ -96,7 +96,7 @@ def test_hierarchy_deviations_reported(run):
 
 
 def test_log_prior_matches_the_model_density(run):
-    from bayesaero.bayes import build_model
+    from bayesaero.bayes.sample import start_model
 
     camp, _, tree = run
     lp = tree["log_prior"].to_dataset()
@@ -107,7 +107,8 @@ def test_log_prior_matches_the_model_density(run):
     total = sum(lp[v].sum([d for d in lp[v].dims if d not in ("chain", "draw")]) for v in lp.data_vars)
     total = total + tree["log_likelihood"]["loglik"].sum("trial")
     # Up to constants, log prior + log likelihood is the model's log density (without Jacobians).
-    pymc_model = build_model(camp, free=FREE, hierarchical=True).pymc_model
+    # The model the chains sampled (whitened at the posterior mode): ``z`` is in its coordinates.
+    pymc_model = start_model(camp, None, "mode", dict(free=FREE, hierarchical=True))[0].pymc_model
     f = pymc_model.compile_logp(jacobian=False)
     post = tree["posterior"]
     vals = []

@@ -155,3 +155,36 @@ def test_every_held_weight_says_where_its_value_comes_from(campaign):
     assert src["CD2"] == "given (fixed)"
     assert src["CD1"] == "held by the start fit: nominal value, the vehicle file"
     assert src["Cmq0"] == f"nominal value, {vehicle.path or vehicle.name}"
+
+
+@pytest.mark.parametrize("noise", ["auto", "estimate"])
+def test_whitening_at_the_mode_keeps_the_density_and_makes_z_unit_normal_there(campaign, noise):
+    """``map_whitening`` (the chains' default start, bayes.sample.start_model) moves the
+    centre of ``z`` to the posterior mode and whitens it by the mode's curvature: the
+    re-built model with the first build's steps is the same density (1e-9 relative, the
+    same arithmetic up to the affine map), its mode is z = 0 and the marginal covariance
+    of z there is the identity (0.05: the central differences of the Hessian)."""
+    from bayesaero.bayes.laplace import map_whitening, posterior_mode
+
+    kw = dict(free=["CD0", "Cma0", "Cmq0"], hierarchical=True, noise=noise)
+    first = build_model(campaign, **kw)
+    whitening, found = map_whitening(first)
+    again = build_model(campaign, whitening=whitening, step_s={td.case.id: td.step_s for td in first.trials}, **kw)
+    assert again.whitening is not None and again.start_source.startswith("posterior mode")
+    logp0 = first.pymc_model.compile_logp(mode="FAST_COMPILE")
+    logp1 = again.pymc_model.compile_logp(mode="FAST_COMPILE")
+    sz = found.slices["z"]
+    R = np.linalg.solve(first.whitening.L, whitening.L)  # z_first = z_mode + R z_again
+    rng = np.random.default_rng(2)
+    for scale in (0.0, 0.3):
+        z1 = scale * rng.standard_normal(sz.stop - sz.start)
+        p0 = {"z": found.x[sz] + R @ z1}
+        p1 = {"z": z1}
+        for name, s in found.slices.items():
+            if name != "z":
+                p0[name] = p1[name] = found.x[s]
+        assert logp1(p1) == pytest.approx(logp0(p0), rel=1e-9)
+    mode = posterior_mode(again.pymc_model, mode="FAST_COMPILE")
+    assert np.max(np.abs(mode.x[sz])) < 1e-3
+    cov = (mode.axes / mode.curvatures) @ mode.axes.T
+    np.testing.assert_allclose(cov[sz, sz], np.eye(sz.stop - sz.start), atol=0.05)

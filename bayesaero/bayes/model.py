@@ -6,8 +6,11 @@ Standardized parameters. The weights differ by six orders of magnitude (CD0 ~ 1,
 ``z`` (flat; the priors enter as potentials on the physical values) with
 ``(weights, x0) = center + L z``, ``center`` the start point and ``L L^T`` the
 Gauss-Newton (Laplace) covariance there from the engine's sensitivities and the priors
-(marginal sds replaced by the least-squares sds of ``init`` when given). NUTS then starts from an almost isotropic
-problem; its mass-matrix adaptation only has to correct the remaining factor.
+(marginal sds replaced by the least-squares sds of ``init`` when given). The sampler
+then re-builds the model at the posterior mode, whitened by the mode's curvature
+(``whitening=``, :func:`bayesaero.bayes.laplace.map_whitening`, :func:`bayesaero.bayes.sample.start_model`):
+NUTS starts from an almost isotropic problem where the mass is, and its mass-matrix
+adaptation only has to correct the remaining factor.
 The physical values are ``pm.Deterministic`` ``aero`` (dims parameter) and ``x0``
 (dims trial, state).
 

@@ -505,10 +505,17 @@ def run_many(
     if warm:
         warm_engine_cache()
     if scheduler == "none":
-        for t in todo:
-            results[t.key] = r = _from_call(_call(fn, t.key, t.args), t.fingerprint)
-            _write_result(out, r)
-            say(_tally(results, len(tasks), 0, label))
+        from threadpoolctl import threadpool_limits
+
+        # BLAS on one thread, as in every worker (WorkerSetup): the same summation order, so a
+        # serial run gives the workers' results, and one core, so its wall time is one core's.
+        # With OpenBLAS's two threads a serial NUTS replicate's draws differed from the
+        # worker's (2026-12-22, reduced Basic Finner, replicates 0, 2 and 3).
+        with threadpool_limits(limits=1):
+            for t in todo:
+                results[t.key] = r = _from_call(_call(fn, t.key, t.args), t.fingerprint)
+                _write_result(out, r)
+                say(_tally(results, len(tasks), 0, label))
         return finish(1)
     return _run_dask(todo, fn, scheduler, workers, out, results, len(tasks), say, label, finish)
 

@@ -119,3 +119,18 @@ def test_keys_and_schedulers_are_checked():
         check_scheduler("my laptop")
     # Keys with unsafe characters get distinct safe file names.
     assert result_path("d", "a/b").name != result_path("d", "a_b").name
+
+
+def blas_threads_task(args):
+    """The BLAS thread counts where the task runs (threadpoolctl)."""
+    from threadpoolctl import threadpool_info
+
+    return {"y": 0.0, "threads": [p["num_threads"] for p in threadpool_info() if p.get("user_api") == "blas"]}
+
+
+def test_a_serial_run_uses_one_blas_thread_as_the_workers_do(tmp_path):
+    """Serial tasks run with BLAS on one thread, as in every worker process: the same
+    summation order (a serial NUTS replicate equals the worker's) and one core's wall time."""
+    run = run_many(tasks([1]), blas_threads_task, scheduler="none", out_dir=tmp_path)
+    got = run.values()["t1"]["threads"]
+    assert got and set(got) == {1}

@@ -507,10 +507,10 @@ def run_many(
     if scheduler == "none":
         from threadpoolctl import threadpool_limits
 
-        # BLAS on one thread, as in every worker (WorkerSetup): the same summation order, so a
-        # serial run gives the workers' results, and one core, so its wall time is one core's.
-        # With OpenBLAS's two threads a serial NUTS replicate's draws differed from the
-        # worker's (2026-12-22, reduced Basic Finner, replicates 0, 2 and 3).
+        # BLAS on one thread, as in every worker (WorkerSetup): a serial run's wall time is one
+        # core's, the measure the workers' speed-up is taken against. (It does not make a
+        # serial NUTS replicate's draws equal the worker's: replicates 0 and 2 of the reduced
+        # Basic Finner still differed with it, 2026-12-22; the cause is not traced.)
         with threadpool_limits(limits=1):
             for t in todo:
                 results[t.key] = r = _from_call(_call(fn, t.key, t.args), t.fingerprint)

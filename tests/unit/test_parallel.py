@@ -129,8 +129,8 @@ def blas_threads_task(args):
 
 
 def test_a_serial_run_uses_one_blas_thread_as_the_workers_do(tmp_path):
-    """Serial tasks run with BLAS on one thread, as in every worker process: the same
-    summation order (a serial NUTS replicate equals the worker's) and one core's wall time."""
+    """Serial tasks run with BLAS on one thread, as in every worker process, so a serial
+    run's wall time is one core's (the measure of the workers' speed-up)."""
     run = run_many(tasks([1]), blas_threads_task, scheduler="none", out_dir=tmp_path)
     got = run.values()["t1"]["threads"]
     assert got and set(got) == {1}

@@ -191,7 +191,7 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
                   init=init, cores=1, chain_processes=False, start="mode", **model_kw)
     diag = json.loads((out / "diagnostics.json").read_text())
     sampler = {k: diag.get(k) for k in ("max_rhat", "min_ess_bulk", "min_ess_tail", "divergences",
-                                        "divergence_fraction", "converged", "start")}
+                                        "divergence_fraction", "converged", "start", "tree_depth")}
     cm = build_model(prepared, init=init, **model_kw)  # the same model, for the truth's log-likelihood
     post = tree["posterior"].to_dataset()
     return post, thin_for_ranks(post), tree["log_likelihood"]["loglik"].values.sum(axis=-1), sampler, cm
@@ -203,7 +203,7 @@ def run_replicate(spec: ReplicateSpec) -> dict[str, Any]:
     Keys: ``index``, ``truth`` (free weights, deviations, x0, noise), ``rejected_truths``
     (reasons of redrawn truths), ``fit`` (converged, iterations), ``start``, ``method``,
     ``thin``, ``quantities`` (name -> :func:`bayesaero.bayes.sbc.truth_rank`), ``sampler``
-    (NUTS: R-hat, ESS, divergences, converged), ``timing_s``.
+    (NUTS: R-hat, ESS, divergences, converged, start, tree depth), ``timing_s``.
     """
     from ..bayes.sbc import loglik_at, truth_rank
     from ..campaign import load_campaign, write_campaign

@@ -31,8 +31,9 @@ def test_demo_runs_every_stage(demo_run):
     est = json.loads((out / "posterior" / "estimates.json").read_text())
     assert set(est["CNa"]) == {"M1.8", "M2.6"}
     assert est["provenance"]["command"].startswith("bayesaero demo")
-    # The posterior started from the demo's own fit (not a second one in posterior/fit).
-    assert est["start"].startswith("least-squares") and not (out / "posterior" / "fit").exists()
+    # The chains start at the posterior mode found from the demo's own fit (not a second
+    # fit in posterior/fit).
+    assert est["start"].startswith("posterior mode (from least-squares") and not (out / "posterior" / "fit").exists()
     assert list((out / "posterior" / "figures").glob("predictive_*.png"))
     index = (out / "index.html").read_text()
     for href in ("posterior/report.html", "fit/estimates.json", "identifiability/identifiability.json", "report.html"):

@@ -482,17 +482,12 @@ def build_model(
             v = got.get(key)
             if getattr(t.noise, key) is None and isinstance(v, (int, float)) and math.isfinite(v) and v > 0:
                 start_sigma[i, cols] = float(v)
-    if whitening is not None:
-        n_expected = free_idx.size + 9 * len(trial_list)
+    if whitening is not None:  # its size is checked below, once the deviation coordinates are known
         wc = np.asarray(whitening.center, float)
-        if wc.ndim != 1 or wc.size < n_expected or np.shape(whitening.L) != (wc.size, wc.size):
-            raise ValueError(f"whitening: center of {wc.size} values and L of shape {np.shape(whitening.L)} for "
-                             f"{free_idx.size} free weights and {len(trial_list)} trials")
         values[free_idx] = wc[:free_idx.size]
-        x0 = wc[wc.size - 9 * len(trial_list):].reshape(x0.shape).copy()
+        x0 = wc[wc.size - x0.size:].reshape(x0.shape).copy()
         if whitening.sigma_start is not None:
-            start_sigma[:, :1] = np.asarray(whitening.sigma_start, float)[:, :1]
-            start_sigma[:, 1:] = np.asarray(whitening.sigma_start, float)[:, 1:2]
+            start_sigma = np.asarray(whitening.sigma_start, float)[:, [0, 1, 1, 1]]
         source = whitening.source or source
 
     trials = [TrialData.of_trial(t, vehicle, sigma_radar=start_sigma[i, 0], sigma_magnetometer=start_sigma[i, 1],
@@ -544,8 +539,11 @@ def build_model(
     n_f = free_idx.size
     n_c = len(extra)  # deviation coordinates, between the weights and the x0 in z
     if whitening is not None:
-        if whitening.center.size != n_f + n_c + x0.size:
-            raise ValueError(f"whitening: {whitening.center.size} values, the model samples {n_f + n_c + x0.size}")
+        n = n_f + n_c + x0.size
+        if np.shape(whitening.center) != (n,) or np.shape(whitening.L) != (n, n):
+            raise ValueError(f"whitening: center of shape {np.shape(whitening.center)} and L of shape "
+                             f"{np.shape(whitening.L)}; the model samples {n} values ({n_f} free weights, {n_c} "
+                             f"deviation coordinates, {x0.shape[0]} trials' initial states)")
         L = np.asarray(whitening.L, float)
         center = np.asarray(whitening.center, float).copy()
         cov = L @ L.T

@@ -43,6 +43,9 @@ from ..simulate import Plan
 from .truth import ReferencePrior, Truth, simulate_truth, state_dict
 
 METHODS = ("laplace", "nuts")
+#: Where a NUTS replicate's chains start (:func:`bayesaero.bayes.sample.sample`'s ``start``;
+#: part of the run's settings, so replicates of another start are not reused).
+NUTS_START = "mode"
 #: Truths whose flight cannot be integrated (tumbling, stalling) are drawn again at most this often.
 MAX_REDRAWS = 20
 #: Name of the data-dependent quantity.
@@ -188,7 +191,7 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
     out = tmp / "posterior"
     shutil.rmtree(out, ignore_errors=True)
     tree = sample(prepared, out, draws=spec.draws, tune=spec.tune, chains=spec.chains, seed=post_seed,
-                  init=init, cores=1, chain_processes=False, start="mode", **model_kw)
+                  init=init, cores=1, chain_processes=False, start=NUTS_START, **model_kw)
     diag = json.loads((out / "diagnostics.json").read_text())
     sampler = {k: diag.get(k) for k in ("max_rhat", "min_ess_bulk", "min_ess_tail", "divergences",
                                         "divergence_fraction", "converged", "start", "tree_depth")}

@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import InputError, Problem
 from ..parallel import Task, fingerprint, run_many
 from ..simulate import Plan, load_plan, simulate
-from .replicate import LOGLIK, METHODS, ReplicateSpec, quantity_rows, run_replicate
+from .replicate import LOGLIK, METHODS, NUTS_START, ReplicateSpec, quantity_rows, run_replicate
 from .truth import plan_truth, reference_prior
 
 CALIBRATION_FILE = "calibration.json"
@@ -171,8 +171,8 @@ def run_calibration(
                 "noise_scale": noise_scale, "prior_shift_sd": prior_shift_sd, "noise": noise, "prior_scale": prior_scale,
                 "free": list(prior.free),
                 "model_revision": MODEL_REVISION, "schema": SCHEMA}
-    if method == "nuts":  # chains started at the posterior mode since 2026-12-22 (bayes.sample.start_model)
-        settings["start"] = "mode"
+    if method == "nuts":  # only for NUTS: the Laplace replicates of earlier runs keep their fingerprints
+        settings["start"] = NUTS_START
     if importance is not None:  # only when given: the replicates of runs made before it keep their fingerprints
         from ..bayes.laplace import IMPORTANCE_MODES
 

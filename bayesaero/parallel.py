@@ -561,7 +561,7 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
             results[t.key] = r
             _write_result(out, r)
             try:
-                running = sum(len(v) for v in client.processing().values())
+                running = _executing(client.processing(), client.nthreads())
             except Exception:  # noqa: BLE001 - the count is cosmetic
                 running = 0
             say(_tally(results, total, running, label))
@@ -574,6 +574,15 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _executing(processing: Mapping[str, Sequence[Any]], nthreads: Mapping[str, int]) -> int:
+    """Tasks executing now: a worker's tasks beyond its threads are queued on it, not running.
+
+    (The scheduler sends each worker a little more than it has threads, so ``processing``
+    alone counted 4 tasks "running" on 2 single-threaded workers.)
+    """
+    return sum(min(len(tasks), int(nthreads.get(w, 1))) for w, tasks in processing.items())
 
 
 def fingerprint(*parts: Any) -> str:

@@ -134,3 +134,13 @@ def test_a_serial_run_uses_one_blas_thread_as_the_workers_do(tmp_path):
     run = run_many(tasks([1]), blas_threads_task, scheduler="none", out_dir=tmp_path)
     got = run.values()["t1"]["threads"]
     assert got and set(got) == {1}
+
+
+def test_running_counts_only_the_tasks_a_worker_has_threads_for():
+    """The scheduler queues a little more on each worker than it has threads: on 2
+    single-threaded workers with 2 tasks each, 2 run (the progress line said 4)."""
+    from bayesaero.parallel import _executing
+
+    processing = {"tcp://a": ["t1", "t2"], "tcp://b": ["t3", "t4"], "tcp://c": []}
+    assert _executing(processing, {"tcp://a": 1, "tcp://b": 1, "tcp://c": 1}) == 2
+    assert _executing(processing, {"tcp://a": 4, "tcp://b": 1}) == 3  # a worker of 4 threads runs both

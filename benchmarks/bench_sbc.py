@@ -4,7 +4,7 @@
 Usage::
 
     python benchmarks/bench_sbc.py [--laplace N] [--nuts N] [--serial K] [--workers 2] [--out benchmarks/sbc.json]
-                                   [--work DIR] [--noise-only] [--prior-scale F] [--importance resample]
+                                   [--nuts-trials case1,case2,case5] [--nuts-duration 0.15] [--work DIR] [--noise-only] [--prior-scale F] [--importance resample]
                                    [--retry-failed] [--wrong-noise-scale K] [--wrong-prior-shift S]
 
 1. **Laplace, built-in Basic Finner** (5 trials, 0.3 s, the fit's 14 weights): ``N``
@@ -12,7 +12,8 @@ Usage::
    the verdict, pooled 90 % coverage of the shared weights and of the derived quantities
    with their binomial bands, the quantities whose rank ECDF leaves its 99 % band, the
    failures with their reasons, and the wall time per replicate.
-2. **NUTS, reduced campaign** (case1, case2, case5 cut to 0.15 s, chains 2 x 100 after 100):
+2. **NUTS, reduced campaign** (``--nuts-trials``, default case1, case2, case5, cut to
+   ``--nuts-duration`` s, default 0.15; chains 2 x 100 after 100):
    ``N`` replicates (issue 13 asks at least 100) with ``--workers`` processes, and the
    first ``--serial K`` of them (default all) with ``--scheduler none`` into a second
    folder: the wall times of the same K replicates both ways, their ratio, and whether
@@ -25,7 +26,8 @@ the check must then say "miscalibrated". ``--importance resample`` gives every L
 replicate importance-resampled draws (PSIS k-hat recorded per replicate).
 
 Result folders (``--work``, default a temporary folder) are resumable: run again with the
-same options to finish an interrupted benchmark. ``benchmarks/sbc.json`` is written
+same options to finish an interrupted benchmark (the NUTS speed-up's two walls, measured
+once, are kept there in ``nuts-timing.json``). ``benchmarks/sbc.json`` is written
 atomically; numbers are measured, not asserted.
 """
 
@@ -79,6 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--serial", type=int, default=None,
                     help="NUTS: time the first K replicates on the cluster and with --scheduler none (default: all)")
+    ap.add_argument("--nuts-trials", default="case1,case2,case5", help="NUTS: the plan's trials kept")
+    ap.add_argument("--nuts-duration", type=float, default=0.15, help="NUTS: each kept trial cut to this, s")
     ap.add_argument("--noise-only", action="store_true", help="keep the plans' truths (new noise only)")
     ap.add_argument("--prior-scale", type=float, default=1.0)
     ap.add_argument("--work", type=Path, default=None, help="result folders (default: a temporary folder)")
@@ -105,20 +109,28 @@ def main(argv=None) -> int:
         result["laplace_basic_finner"] = _brief(doc, time.perf_counter() - t)
         write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")  # a part is kept
     if args.nuts:
-        trials = tuple(dataclasses.replace(tp, duration_s=0.15) for tp in plan.trials
-                       if tp.id in ("case1", "case2", "case5"))
+        keep = [t.strip() for t in args.nuts_trials.split(",") if t.strip()]
+        unknown = sorted(set(keep) - {tp.id for tp in plan.trials})
+        if unknown:
+            ap.error(f"--nuts-trials: no trial {', '.join(unknown)} in the plan ({', '.join(tp.id for tp in plan.trials)})")
+        trials = tuple(dataclasses.replace(tp, duration_s=args.nuts_duration) for tp in plan.trials if tp.id in keep)
         reduced = dataclasses.replace(plan, name="basic-finner-reduced", trials=trials)
         k = args.nuts if args.serial is None else max(1, min(args.serial, args.nuts))
         opts = dict(method="nuts", draws=100, tune=100, chains=2, **common)
         # The speed-up is timed on the same first k replicates both ways; the cluster run then
         # resumes to all of them (the k finished ones are reused, not run again).
+        # The two timed runs' walls are kept in the work folder: a resumed benchmark reuses
+        # their replicates, so timing them again would time the reuse.
+        timing_path = work / "nuts-timing.json"
+        timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
         t = time.perf_counter()
         dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=k, scheduler="local", workers=args.workers,
                                    **opts)
-        t_dask = time.perf_counter() - t
+        t_dask = timing.setdefault("wall_dask_s", time.perf_counter() - t)
         t = time.perf_counter()
         serial_doc = run_calibration(reduced, work / "nuts-serial", replicates=k, scheduler="none", **opts)
-        t_serial = time.perf_counter() - t
+        t_serial = timing.setdefault("wall_serial_s", time.perf_counter() - t)
+        write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
         if k < args.nuts:
             t = time.perf_counter()
             dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=args.nuts, scheduler="local",

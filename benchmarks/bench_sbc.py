@@ -123,14 +123,19 @@ def main(argv=None) -> int:
         # their replicates, so timing them again would time the reuse.
         timing_path = work / "nuts-timing.json"
         timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
-        t = time.perf_counter()
-        dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=k, scheduler="local", workers=args.workers,
-                                   **opts)
-        t_dask = timing.setdefault("wall_dask_s", time.perf_counter() - t)
-        t = time.perf_counter()
-        serial_doc = run_calibration(reduced, work / "nuts-serial", replicates=k, scheduler="none", **opts)
-        t_serial = timing.setdefault("wall_serial_s", time.perf_counter() - t)
-        write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
+
+        def timed(key, **kw):
+            t = time.perf_counter()
+            doc = run_calibration(reduced, **kw, **opts)
+            wall = time.perf_counter() - t
+            if key not in timing and doc["run"]["n_reused"] == 0:  # a wall that timed every replicate
+                timing[key] = wall
+                write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
+            return doc, timing.get(key, wall)
+
+        dask_doc, t_dask = timed("wall_dask_s", out_dir=work / "nuts-dask", replicates=k, scheduler="local",
+                                 workers=args.workers)
+        serial_doc, t_serial = timed("wall_serial_s", out_dir=work / "nuts-serial", replicates=k, scheduler="none")
         if k < args.nuts:
             t = time.perf_counter()
             dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=args.nuts, scheduler="local",

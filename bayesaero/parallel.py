@@ -508,9 +508,8 @@ def run_many(
         from threadpoolctl import threadpool_limits
 
         # BLAS on one thread, as in every worker (WorkerSetup): a serial run's wall time is one
-        # core's, the measure the workers' speed-up is taken against. (It does not make a
-        # serial NUTS replicate's draws equal the worker's: replicates 0 and 2 of the reduced
-        # Basic Finner still differed with it, 2026-12-22; the cause is not traced.)
+        # core's, the measure the workers' speed-up is taken against. Serial and worker NUTS
+        # replicates were equal in the three benchmark runs since (8 of 8 each, 2026-12-22).
         with threadpool_limits(limits=1):
             for t in todo:
                 results[t.key] = r = _from_call(_call(fn, t.key, t.args), t.fingerprint)

@@ -4,7 +4,8 @@
 Usage::
 
     python benchmarks/bench_sbc.py [--laplace N] [--nuts N] [--serial K] [--workers 2] [--out benchmarks/sbc.json]
-                                   [--nuts-trials case1,case2,case5] [--nuts-duration 0.15] [--work DIR] [--noise-only] [--prior-scale F] [--importance resample]
+                                   [--nuts-trials case1,case2,case5] [--nuts-duration 0.15] [--work DIR]
+                                   [--noise-only] [--prior-scale F] [--importance resample]
                                    [--retry-failed] [--wrong-noise-scale K] [--wrong-prior-shift S]
 
 1. **Laplace, built-in Basic Finner** (5 trials, 0.3 s, the fit's 14 weights): ``N``

@@ -278,17 +278,19 @@ def markdown_table(doc: dict) -> str:
     for c in CAMPAIGNS:
         r = doc["campaigns"].get(c.name)
         b = before.get(c.name)
+        # a campaign measured apart from the file's run carries its own date
+        name = c.name + (f" ({r['machine']['date'][:10]})" if r is not None and "machine" in r else "")
         old = "-" if b is None else f"{b['max_abs_z']:.1f} ({b['worst']}; {b['n_outside_3sd']} of {b['n_estimated']} outside 3 sd)"
         f = r["fit"] if r is not None else doc.get("fit", {}).get(c.name)
         if f is None:
-            rows.append(f"| {c.name} | {old} | not run | | | | | |")
+            rows.append(f"| {name} | {old} | not run | | | | | |")
             continue
         fit = f"{f['n_estimated']}, {len(f['held'])}, {f['max_abs_z']:.2f} ({f['worst']})"
         p = None if r is None else r.get("posterior")
         if p is None:
-            rows.append(f"| {c.name} | {old} | {fit} | not run | | | | |")
+            rows.append(f"| {name} | {old} | {fit} | not run | | | | |")
             continue
-        rows.append(f"| {c.name} | {old} | {fit} | {p['n_sampled']}, {p['max_abs_z']:.2f} ({p['worst']}) | "
+        rows.append(f"| {name} | {old} | {fit} | {p['n_sampled']}, {p['max_abs_z']:.2f} ({p['worst']}) | "
                     f"{math.ceil(p['max_rhat'] * 1e4) / 1e4:.4f} | {math.floor(p['min_ess_bulk'])} | {p['divergences']} "
                     f"({100 * p['divergence_fraction']:.2f} %) | {f['wall_s'] + p['wall_s']:.0f} s |")
     return "\n".join(rows)
@@ -336,6 +338,8 @@ def main(argv=None) -> int:
             print(f"{c.name}: {c.what}", flush=True)
             result = run_one(c, folder, fit_only=args.fit_only, draws=args.draws, tune=args.tune, mach_terms=args.mach_terms)
             result["mode"] = mode
+            # campaigns of one file may be measured on other days, machines and code
+            result["machine"] = machine_info()
             write_text_atomic(done, json.dumps(result, indent=1, allow_nan=False))
         f = result["fit"]
         line = (f"{c.name}: fit {len(f['weights'])} weights, max |z| {f['max_abs_z']:.2f} ({f['worst']}), "

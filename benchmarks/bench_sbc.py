@@ -123,7 +123,10 @@ def main(argv=None) -> int:
         # The two timed runs' walls are kept in the work folder: a resumed benchmark reuses
         # their replicates, so timing them again would time the reuse.
         timing_path = work / "nuts-timing.json"
-        timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
+        timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {"timed_replicates": k}
+        if timing.get("timed_replicates", k) != k:  # the walls of another k would be reported as these
+            ap.error(f"--serial: {timing_path} holds the walls of {timing['timed_replicates']} replicates; "
+                     f"resume with --serial {timing['timed_replicates']}")
 
         def timed(key, **kw):
             t = time.perf_counter()

@@ -224,14 +224,18 @@ MAX_FAILED_FRACTION = 0.05
 
 
 def verdict_of(pooled: Mapping[str, Mapping[str, Any]], per: Mapping[str, Mapping[str, Any]], n_done: int,
-               n_failed: int) -> tuple[str, list[str]]:
+               n_failed: int, n_replicates: int | None = None) -> tuple[str, list[str]]:
     """The verdict of a calibration and its reasons.
 
-    "calibrated": at most :data:`MAX_FAILED_FRACTION` of the replicates failed, both pooled
-    90 % coverages are inside their binomial 95 % bands and no quantity's rank ECDF leaves
-    its simultaneous band. "miscalibrated": a coverage or an ECDF says so (naming which).
+    "calibrated": every one of the ``n_replicates`` asked for ran, at most
+    :data:`MAX_FAILED_FRACTION` of them failed, both pooled 90 % coverages are inside their
+    binomial 95 % bands and no quantity's rank ECDF leaves its simultaneous band.
+    "miscalibrated": a coverage or an ECDF says so (naming which), on however many ran.
     "not shown: too many failed replicates": the finished ones look calibrated, but too
-    many failed for their ranks to show it. "not enough replicates": fewer than 2 finished.
+    many failed for their ranks to show it. "not shown: replicates not run": they look
+    calibrated, but the run is partial (interrupted, or summarized before its end): the
+    bands of a few replicates are too wide to show anything. "not enough replicates":
+    fewer than 2 finished.
     """
     if n_done < 2:
         return "not enough replicates", []
@@ -250,6 +254,12 @@ def verdict_of(pooled: Mapping[str, Mapping[str, Any]], per: Mapping[str, Mappin
                        "the others leave out the truths the estimation fails on, so they cannot show calibration")
         if verdict == "calibrated":
             verdict = "not shown: too many failed replicates"
+    missing = 0 if n_replicates is None else n_replicates - total
+    if missing > 0:
+        reasons.append(f"{missing} of the {n_replicates} replicates asked for have not run (an interrupted or "
+                       "partial run; re-running the command resumes it)")
+        if verdict == "calibrated":
+            verdict = "not shown: replicates not run"
     return verdict, reasons
 
 
@@ -281,7 +291,7 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
         rows = [r["quantities"][n] for r in done for n in names if groups.get(n) == g and n in r.get("quantities", {})]
         pooled[label] = coverage(in_central(np.array([q["pit"] for q in rows], float), 0.9), 0.9)
         pooled_hdi[label] = coverage(np.array([q["in_90"] for q in rows], bool), 0.9)
-    verdict, reasons = verdict_of(pooled, per, len(done), len(failed))
+    verdict, reasons = verdict_of(pooled, per, len(done), len(failed), replicates)
     timing = [r.get("timing_s", {}).get("total") for r in done]
     timing = [t for t in timing if isinstance(t, (int, float))]
     redrawn = sum(len(r.get("rejected_truths") or []) for r in done)

@@ -88,3 +88,22 @@ def test_many_failed_replicates_keep_the_verdict_from_calibrated():
     verdict, reasons = verdict_of(pooled, bad, 100, 20)
     assert verdict == "miscalibrated" and len(reasons) == 2
     assert verdict_of(pooled, per, 1, 0)[0] == "not enough replicates"
+
+
+def test_a_partial_run_is_not_called_calibrated():
+    """A run summarized before all its replicates ran (interrupted, or resumed over several
+    sessions) shows too few ranks to call it calibrated; a miscalibration it already shows
+    stands (issue 13: 5 of 100 NUTS replicates were summarized as "calibrated" before)."""
+    from bayesaero.calibrate.run import verdict_of
+
+    rng = np.random.default_rng(7)
+    per = {"Cma0": summarize_quantity(_rows(rng, 100, 1.0))}
+    hits = np.r_[np.ones(90, bool), np.zeros(10, bool)]
+    pooled = {"shared_weights": coverage(hits, 0.9), "derived_quantities": coverage(hits, 0.9)}
+    assert verdict_of(pooled, per, 100, 0, 100) == ("calibrated", [])
+    verdict, reasons = verdict_of(pooled, per, 5, 0, 100)
+    assert verdict == "not shown: replicates not run"
+    assert "95 of the 100 replicates asked for have not run" in reasons[0]
+    bad = {"Cma0": summarize_quantity(_rows(rng, 100, 2.0))}
+    verdict, reasons = verdict_of(pooled, bad, 60, 0, 100)
+    assert verdict == "miscalibrated" and len(reasons) == 2

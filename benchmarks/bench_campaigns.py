@@ -354,7 +354,9 @@ def main(argv=None) -> int:
         else:
             doc["campaigns"][c.name] = result
         doc["targets"] = TARGETS
-        doc["machine"] = machine_info()
+        # The file-wide machine is that of the campaigns measured before each carried its own
+        # (2026-12-23): overwriting it would re-date their rows with this run's machine.
+        doc.setdefault("machine", machine_info())
         write_text_atomic(out, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return 0
 

@@ -278,8 +278,9 @@ def markdown_table(doc: dict) -> str:
     for c in CAMPAIGNS:
         r = doc["campaigns"].get(c.name)
         b = before.get(c.name)
-        # a campaign measured apart from the file's run carries its own date
-        name = c.name + (f" ({r['machine']['date'][:10]})" if r is not None and "machine" in r else "")
+        # a campaign measured on another day than the file's run is dated in its row
+        day = (r or {}).get("machine", {}).get("date", "")[:10]
+        name = c.name + (f" ({day})" if day and day != doc.get("machine", {}).get("date", "")[:10] else "")
         old = "-" if b is None else f"{b['max_abs_z']:.1f} ({b['worst']}; {b['n_outside_3sd']} of {b['n_estimated']} outside 3 sd)"
         f = r["fit"] if r is not None else doc.get("fit", {}).get(c.name)
         if f is None:

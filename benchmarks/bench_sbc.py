@@ -19,6 +19,12 @@ Usage::
    first ``--serial K`` of them (default all) with ``--scheduler none`` into a second
    folder: the wall times of the same K replicates both ways, their ratio, and whether
    the replicate documents are equal.
+3. **A paired Laplace control** (``--laplace-control N``): Laplace (200 draws) on the same
+   reduced plan and seeds as the NUTS run, replicates 0..N-1 into ``laplace-control/``.
+   Replicate i draws its truth and noise from ``SeedSequence([seed, i])`` whatever the
+   method, so the two see the same campaigns: per quantity the median ratio of their
+   posterior sds, their mean difference in Laplace sds, their PIT means and 90 % coverages
+   on the replicates both finished (``_paired``), and the control's own summary.
 
 ``--wrong-noise-scale K`` / ``--wrong-prior-shift S`` run the same with a deliberately wrong
 model (told ``K`` times the simulated noise; or its prior's means ``S`` prior sds below the
@@ -70,6 +76,39 @@ def _brief(doc: dict, wall: float) -> dict:
             "n_reused": doc["run"]["n_reused"], "settings": doc["settings"]}
 
 
+def _paired(nuts_dir: Path, control_dir: Path) -> dict:
+    """NUTS against Laplace on the replicates both finished (the same truths and data)."""
+    import numpy as np
+
+    rows: dict[str, list[tuple[float, ...]]] = {}
+    groups: dict[str, str] = {}
+    for path in sorted((control_dir / "replicates").glob("rep-*.json")):
+        other = nuts_dir / "replicates" / path.name
+        if not other.is_file():
+            continue
+        lap, nuts = json.loads(path.read_text()), json.loads(other.read_text())
+        if lap["status"] != "done" or nuts["status"] != "done":
+            continue
+        ql, qn = lap["value"]["quantities"], nuts["value"]["quantities"]
+        for name, a in ql.items():
+            b = qn[name]
+            groups[name] = a["group"]
+            rows.setdefault(name, []).append((b["sd"] / a["sd"], (b["mean"] - a["mean"]) / a["sd"], a["pit"], b["pit"],
+                                              0.05 <= a["pit"] <= 0.95, 0.05 <= b["pit"] <= 0.95))
+    per = {}
+    for name, r in rows.items():
+        x = np.array(r, float)
+        per[name] = {"sd_ratio_nuts_over_laplace_median": float(np.median(x[:, 0])),
+                     "mean_abs_difference_laplace_sd": float(np.mean(np.abs(x[:, 1]))),
+                     "pit_mean_laplace": float(x[:, 2].mean()), "pit_mean_nuts": float(x[:, 3].mean()),
+                     "coverage_90_laplace": float(x[:, 4].mean()), "coverage_90_nuts": float(x[:, 5].mean())}
+    weights = np.array([r for n, rs in rows.items() if groups[n] == "weight" for r in rs], float).reshape(-1, 6)
+    return {"n_pairs": len(next(iter(rows.values()), [])), "per_quantity": per,
+            "pooled_coverage_90_weights": {"laplace": float(weights[:, 4].mean()) if len(weights) else None,
+                                           "nuts": float(weights[:, 5].mean()) if len(weights) else None,
+                                           "n_intervals": int(len(weights))}}
+
+
 def main(argv=None) -> int:
     from bayesaero.calibrate import run_calibration
     from bayesaero.calibrate.replicate import equal_results
@@ -84,6 +123,8 @@ def main(argv=None) -> int:
                     help="NUTS: time the first K replicates on the cluster and with --scheduler none (default: all)")
     ap.add_argument("--nuts-trials", default="case1,case2,case5", help="NUTS: the plan's trials kept")
     ap.add_argument("--nuts-duration", type=float, default=0.15, help="NUTS: each kept trial cut to this, s")
+    ap.add_argument("--laplace-control", type=int, default=0,
+                    help="NUTS: Laplace on the same reduced plan and seeds, this many replicates (0: skip)")
     ap.add_argument("--noise-only", action="store_true", help="keep the plans' truths (new noise only)")
     ap.add_argument("--prior-scale", type=float, default=1.0)
     ap.add_argument("--work", type=Path, default=None, help="result folders (default: a temporary folder)")
@@ -157,6 +198,12 @@ def main(argv=None) -> int:
                                   "wall_dask_s": t_dask, "wall_serial_s": t_serial,
                                   "speedup": t_serial / t_dask if t_dask > 0 else None,
                                   "replicates_equal": f"{sum(same)} of {len(same)}"}
+        if args.laplace_control:
+            t = time.perf_counter()
+            control = run_calibration(reduced, work / "laplace-control", replicates=args.laplace_control,
+                                      method="laplace", draws=200, scheduler="local", workers=args.workers, **common)
+            result["nuts_reduced"]["laplace_control"] = {"summary": _brief(control, time.perf_counter() - t),
+                                                         "paired": _paired(work / "nuts-dask", work / "laplace-control")}
     write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")
     print(json.dumps({k: v for k, v in result.items() if k in ("laplace_basic_finner", "nuts_reduced")},
                      default=float)[:3000])

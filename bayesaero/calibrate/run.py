@@ -249,17 +249,21 @@ def verdict_of(pooled: Mapping[str, Mapping[str, Any]], per: Mapping[str, Mappin
         reasons.append(f"rank ECDF outside its simultaneous {BAND_PROB:.0%} band: {', '.join(outside)}")
     verdict = "miscalibrated" if reasons else "calibrated"
     total = n_done + n_failed
-    if n_failed > MAX_FAILED_FRACTION * total:
-        reasons.append(f"{n_failed} of {total} replicates failed (more than {MAX_FAILED_FRACTION:.0%}): the ranks of "
-                       "the others leave out the truths the estimation fails on, so they cannot show calibration")
-        if verdict == "calibrated":
-            verdict = "not shown: too many failed replicates"
     missing = 0 if n_replicates is None else n_replicates - total
-    if missing > 0:
-        reasons.append(f"{missing} of the {n_replicates} replicates asked for have not run (an interrupted or "
-                       "partial run; re-running the command resumes it)")
-        if verdict == "calibrated":
-            verdict = "not shown: replicates not run"
+    # Either keeps a calibrated-looking run from being called calibrated; a miscalibration stands.
+    for short, reason, not_shown in (
+            (n_failed > MAX_FAILED_FRACTION * total,
+             f"{n_failed} of {total} replicates failed (more than {MAX_FAILED_FRACTION:.0%}): the ranks of the "
+             "others leave out the truths the estimation fails on, so they cannot show calibration",
+             "not shown: too many failed replicates"),
+            (missing > 0,
+             f"{missing} of the {n_replicates} replicates asked for have not run (an interrupted or partial run; "
+             "re-running the command resumes it)",
+             "not shown: replicates not run")):
+        if short:
+            reasons.append(reason)
+            if verdict == "calibrated":
+                verdict = not_shown
     return verdict, reasons
 
 

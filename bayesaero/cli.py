@@ -348,6 +348,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                 "wrong_prior_shift": args.wrong_prior_shift}
     if args.importance is not None:  # only when given: runs made before the option resume unchanged
         settings["importance"] = args.importance
+    if args.moves:  # the same
+        settings["moves"] = args.moves
     out = Path(args.out)
     command = _command(args)
     state = open_run(out, "calibrate", settings, force=args.force, command=command, seed=args.seed)
@@ -368,7 +370,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                             noise_only=args.noise_only, scheduler=args.scheduler, workers=args.workers,
                             free=free, prior_scale=args.prior_scale, noise_scale=args.wrong_noise_scale,
                             prior_shift_sd=args.wrong_prior_shift, retry_failed=args.retry_failed,
-                            importance=args.importance)
+                            importance=args.importance, moves=args.moves)
     close_run(out)
     for k, c in doc["pooled"].items():
         if c.get("rate") is not None:
@@ -605,6 +607,10 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--importance", choices=("diagnose", "resample"), default=None,
                    help="Laplace: compare the Gaussian draws with the model's density (PSIS k-hat per replicate), "
                         "or also resample them by their importance weights")
+    p.add_argument("--moves", type=int, default=0,
+                   help="Laplace: move every Gaussian draw this many preconditioned Crank-Nicolson Metropolis steps "
+                        "towards the posterior (0: the Gaussian's draws; 2 calibrates the log-likelihood on the "
+                        "built-in Basic Finner)")
     _dask_options(p)
     _output_options(p)
     p.set_defaults(func=cmd_calibrate)

@@ -132,6 +132,9 @@ def main(argv=None) -> int:
     ap.add_argument("--retry-failed", action="store_true", help="run failed replicates of --work again")
     ap.add_argument("--importance", choices=("diagnose", "resample"), default=None,
                     help="Laplace: PSIS diagnostics per replicate, or importance-resampled draws")
+    ap.add_argument("--laplace-draws", type=int, default=200, help="Laplace: draws per replicate")
+    ap.add_argument("--moves", type=int, default=0,
+                    help="Laplace: preconditioned Crank-Nicolson steps of every draw towards the posterior")
     ap.add_argument("--wrong-noise-scale", type=float, default=1.0,
                     help="a deliberately wrong model, told this times the simulated noise (0.5: understated 2x)")
     ap.add_argument("--wrong-prior-shift", type=float, default=0.0,
@@ -146,8 +149,9 @@ def main(argv=None) -> int:
     plan = load_plan(builtin_plan_path("basic-finner"))
     if args.laplace:
         t = time.perf_counter()
-        doc = run_calibration(plan, work / "laplace", replicates=args.laplace, method="laplace", draws=200,
-                              scheduler="local", workers=args.workers, importance=args.importance, **common)
+        doc = run_calibration(plan, work / "laplace", replicates=args.laplace, method="laplace", draws=args.laplace_draws,
+                              scheduler="local", workers=args.workers, importance=args.importance,
+                              moves=args.moves, **common)
         result["laplace_basic_finner"] = _brief(doc, time.perf_counter() - t)
         write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")  # a part is kept
     if args.nuts:

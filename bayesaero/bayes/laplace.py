@@ -12,6 +12,19 @@ It costs about ``2 n + 100`` gradient evaluations (n unconstrained dimensions: ~
 the built-in Basic Finner campaign) instead of thousands of NUTS steps, and is exact for a
 Gaussian posterior; where the posterior is not Gaussian (a scale near zero, an envelope
 the posterior presses against) use NUTS.
+
+Moves. A flight's outputs are curved functions of the weights and initial states, so the
+log-likelihood falls faster than its quadratic away from the mode, and the Gaussian puts
+draws where the posterior has less mass (on the built-in Basic Finner calibration
+replicates the whole difference is in the log-likelihood term, a mean log ratio of -1.2 to
+-1.4 nats; the prior terms are quadratic to 1e-3). ``moves=K`` corrects the draws with K
+steps of preconditioned Crank-Nicolson Metropolis each (Cotter et al. 2013): in the
+Gaussian's standard coordinates ``u`` a step proposes ``rho u + sqrt(1 - rho^2) xi``,
+reversible with respect to the Gaussian, and accepts with the ratio of the posterior's
+density to the Gaussian's, so each step leaves the posterior invariant and the draws move
+from the Gaussian towards it. Each step costs one value-only evaluation per draw (no
+gradient). Measured on calibration replicate 0: the draws' log-likelihood mean was 1.7
+nats (0.3 of its sd) below a long chain's, and within 0.2 nats of it after 1-3 moves.
 """
 
 from __future__ import annotations
@@ -39,6 +52,11 @@ IMPORTANCE_MODES = ("diagnose", "resample")
 #: ESS of calibration replicates is about a third of the proposals (k-hat 0.4-0.6), so
 #: four per draw leave more distinct draws than are returned.
 RESAMPLE_PROPOSALS = 4
+#: Persistence ``rho`` of the preconditioned Crank-Nicolson moves (see the module
+#: docstring): 0 proposes independent Gaussian draws (acceptance near 0 on the calibration
+#: replicates), 0.5 moves a draw by 0.87 of the Gaussian's sd per step with 60-68 %
+#: accepted (measured on replicate 0 of the Basic Finner calibration).
+MOVE_PERSISTENCE = 0.5
 
 
 class LaplaceError(RuntimeError):
@@ -214,7 +232,8 @@ def map_whitening(campaign_model: CampaignModel, *, mode: str | None = "FAST_COM
 
 def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
                  max_iter: int = 500, mode: str | None = None, importance: str | None = None,
-                 proposals: int | None = None) -> xr.DataTree:
+                 proposals: int | None = None, moves: int = 0,
+                 persistence: float = MOVE_PERSISTENCE) -> xr.DataTree:
     """Laplace approximation of any PyMC model: its free variables and deterministics.
 
     Parameters
@@ -247,6 +266,12 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
     proposals : int, optional
         Gaussian proposals of ``"resample"`` (default ``RESAMPLE_PROPOSALS * draws``);
         ``"diagnose"`` uses the returned draws.
+    moves : int
+        Preconditioned Crank-Nicolson Metropolis steps applied to every draw after the
+        Gaussian (and after the resampling of ``"resample"``), each leaving the posterior
+        invariant (module docstring). 0: the Gaussian's draws.
+    persistence : float
+        ``rho`` of the moves, in [0, 1).
 
     Returns
     -------
@@ -255,7 +280,11 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         attrs ``method="laplace"``, ``map_logp``, ``n_gradient``, ``wall_time_s``,
         ``optimizer`` (scipy's message), ``restarts``, ``smallest_curvature``; with
         ``importance``: ``pareto_k``, ``importance_ess``, ``mean_log_ratio``, ``importance``,
-        ``proposals``, ``distinct_draws``.
+        ``proposals``, ``distinct_draws``; with ``moves``: ``moves``, ``persistence``,
+        ``move_acceptance`` (fraction of proposals accepted), ``mean_log_ratio_before`` and
+        ``mean_log_ratio_after`` (mean log density ratio of the posterior to the Gaussian
+        over the draws, both relative to the mode: it rises as the draws reach the
+        posterior), ``outside_domain_after`` (draws where the density is not finite).
 
     Raises
     ------
@@ -274,14 +303,34 @@ def laplace_pymc(pymc_model: pm.Model, *, draws: int = 2000, seed: int = 0, fd_s
         n_proposal = RESAMPLE_PROPOSALS * draws if proposals is None else int(proposals)
         if n_proposal < draws:
             raise ValueError(f"proposals ({n_proposal}) must be at least draws ({draws})")
+    if not (isinstance(moves, (int, np.integer)) and moves >= 0):
+        raise ValueError(f"moves must be a whole number >= 0, got {moves!r}")
+    if not 0.0 <= persistence < 1.0:
+        raise ValueError(f"persistence must be in [0, 1), got {persistence!r}")
     rng = np.random.default_rng(seed)
+    S = V / np.sqrt(w)  # u -> x - mode: u ~ N(0, I) is the Gaussian
     eps = rng.standard_normal((n, n_proposal))
-    samples = x[None, :] + ((V / np.sqrt(w)) @ eps).T
     psis = {}
-    if importance is not None:
+    if importance is not None or moves:
         log_p = _value_logp(pymc_model, compile_kw)
-        samples, psis = _importance(samples, eps, lambda s: log_p(unravel(s)), found.logp, rng, draws,
-                                    importance == "resample")
+
+        def log_ratio(u: np.ndarray) -> float:
+            """log (posterior / Gaussian) at ``mode + S u``, both relative to the mode."""
+            v = log_p(unravel(x + S @ u)) - found.logp
+            return v + 0.5 * float(u @ u) if np.isfinite(v) else -np.inf
+
+        log_r = np.array([log_ratio(e) for e in eps.T])
+        u = eps.T
+        if importance is not None:
+            pick, psis = _importance(log_r, rng, draws, importance == "resample")
+            u, log_r = u[pick], log_r[pick]
+        if moves:
+            u, psis["move_acceptance"], before, after = _pcn_moves(u, log_r, log_ratio, rng, int(moves), persistence)
+            psis |= {"moves": int(moves), "persistence": float(persistence), "mean_log_ratio_before": before,
+                     "mean_log_ratio_after": after["mean"], "outside_domain_after": after["outside"]}
+        samples = x[None, :] + u @ S.T
+    else:
+        samples = x[None, :] + (S @ eps).T
     names = [v.name for v in pymc_model.value_vars]
     outs = list(pymc_model.free_RVs) + list(pymc_model.deterministics)
     seen, keep = set(), []
@@ -345,14 +394,15 @@ def _value_logp(pymc_model: pm.Model, compile_kw: dict):
     return log_p
 
 
-def _importance(samples: np.ndarray, eps: np.ndarray, log_density, map_logp: float, rng: np.random.Generator,
-                draws: int, resample: bool) -> tuple[np.ndarray, dict]:
-    """PSIS of the Gaussian draws against the model's density (see :func:`laplace_pymc`'s ``importance``)."""
+def _importance(log_r: np.ndarray, rng: np.random.Generator, draws: int,
+                resample: bool) -> tuple[np.ndarray, dict]:
+    """PSIS of the Gaussian draws against the model's density (see :func:`laplace_pymc`'s ``importance``).
+
+    ``log_r``: log (posterior / Gaussian) of each Gaussian draw. Returns the indices of
+    the draws kept (all of them, or ``draws`` drawn by their smoothed weights) and the facts.
+    """
     from arviz_stats.base import array_stats
 
-    log_q = -0.5 * np.sum(eps**2, axis=0)  # the Gaussian's log density about its mode
-    log_p = np.array([log_density(s) for s in samples]) - map_logp
-    log_r = np.where(np.isfinite(log_p), log_p - log_q, -np.inf)
     finite = np.isfinite(log_r)
     floor = np.min(log_r[finite]) - 1e3 if finite.any() else 0.0
     # psislw smooths the weights exp(-ary) (its use is leave-one-out, ary = log-likelihood)
@@ -363,17 +413,48 @@ def _importance(samples: np.ndarray, eps: np.ndarray, log_density, map_logp: flo
     out = {"importance": "resample" if resample else "diagnose", "pareto_k": float(khat),
            "importance_ess": float(1.0 / np.sum(wts**2)), "mean_log_ratio": float(np.mean(log_r[finite]) if finite.any()
                                                                                   else -np.inf),
-           "outside_domain": int((~finite).sum()), "proposals": int(samples.shape[0])}
+           "outside_domain": int((~finite).sum()), "proposals": int(log_r.size)}
+    pick = np.arange(log_r.size)
     if resample:
-        pick = rng.choice(samples.shape[0], size=draws, p=wts)
-        samples = samples[pick]
+        pick = rng.choice(log_r.size, size=draws, p=wts)
         out["distinct_draws"] = int(np.unique(pick).size)
-    return samples, out
+    return pick, out
+
+
+def _pcn_moves(u: np.ndarray, log_r: np.ndarray, log_ratio, rng: np.random.Generator, moves: int,
+               rho: float) -> tuple[np.ndarray, float, float, dict]:
+    """``moves`` preconditioned Crank-Nicolson Metropolis steps of every row of ``u`` (draws, n).
+
+    The proposal ``rho u + sqrt(1 - rho^2) xi`` is reversible with respect to N(0, I), the
+    Gaussian, so accepting it with ``exp(log_ratio(u') - log_ratio(u))`` leaves the
+    posterior invariant. Returns the moved ``u``, the fraction accepted and the mean log
+    ratio before and after (finite draws) with the number outside the domain after.
+    """
+    u, log_r = u.copy(), log_r.copy()
+
+    def mean_finite(a):
+        f = np.isfinite(a)
+        return float(np.mean(a[f])) if f.any() else -np.inf
+
+    before = mean_finite(log_r)
+    accepted = 0
+    c = np.sqrt(1.0 - rho**2)
+    for _ in range(moves):
+        for j in range(u.shape[0]):
+            prop = rho * u[j] + c * rng.standard_normal(u.shape[1])
+            lr = log_ratio(prop)
+            # a draw outside the domain (-inf) takes any finite proposal
+            if np.isfinite(lr) and np.log(rng.uniform()) < lr - log_r[j]:
+                u[j], log_r[j] = prop, lr
+                accepted += 1
+    return u, accepted / (moves * u.shape[0]), before, {"mean": mean_finite(log_r),
+                                                         "outside": int((~np.isfinite(log_r)).sum())}
 
 
 def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, fd_step: float = 1e-4,
             max_iter: int = 500, prior_draws: int = 0, mode: str | None = None,
-            importance: str | None = None, proposals: int | None = None) -> xr.DataTree:
+            importance: str | None = None, proposals: int | None = None, moves: int = 0,
+            persistence: float = MOVE_PERSISTENCE) -> xr.DataTree:
     """Laplace approximation of a campaign model built by :func:`~bayesaero.bayes.build_model`.
 
     :func:`laplace_pymc` of its PyMC model, with the pooling scales drawn from their
@@ -383,7 +464,7 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     Parameters
     ----------
     campaign_model : CampaignModel
-    draws, seed, fd_step, max_iter, mode, importance, proposals
+    draws, seed, fd_step, max_iter, mode, importance, proposals, moves, persistence
         As :func:`laplace_pymc`.
     prior_draws : int
         Also this many draws of the weights and initial states from their priors (group
@@ -395,7 +476,8 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
         :func:`laplace_pymc`'s tree, the posterior with ``tau_<p>``, and ``prior`` when asked.
     """
     tree = laplace_pymc(campaign_model.pymc_model, draws=draws, seed=seed, fd_step=fd_step, max_iter=max_iter,
-                        mode=mode, importance=importance, proposals=proposals)
+                        mode=mode, importance=importance, proposals=proposals, moves=moves,
+                        persistence=persistence)
     groups = {name: tree[name].to_dataset() for name in tree.children}
     groups["posterior"] = with_pooling_scales(campaign_model, groups["posterior"], seed)
     if prior_draws:
@@ -405,5 +487,5 @@ def laplace(campaign_model: CampaignModel, *, draws: int = 2000, seed: int = 0, 
     return out
 
 
-__all__ = ["IMPORTANCE_MODES", "RESAMPLE_PROPOSALS", "LaplaceError", "PosteriorMode", "laplace", "laplace_pymc",
+__all__ = ["IMPORTANCE_MODES", "MOVE_PERSISTENCE", "RESAMPLE_PROPOSALS", "LaplaceError", "PosteriorMode", "laplace", "laplace_pymc",
            "map_whitening", "posterior_mode"]

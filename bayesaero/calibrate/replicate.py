@@ -104,6 +104,8 @@ class ReplicateSpec:
         The plan's truth (:func:`.truth.plan_truth`), needed with ``noise_only``.
     importance : {None, "diagnose", "resample"}
         Laplace: :func:`bayesaero.bayes.laplace.laplace_pymc`'s ``importance``.
+    moves : int
+        Laplace: :func:`bayesaero.bayes.laplace.laplace_pymc`'s ``moves`` (0: the Gaussian's draws).
     """
 
     plan: Plan
@@ -121,6 +123,7 @@ class ReplicateSpec:
     noise: str = "auto"
     reference_truth: Truth | None = None
     importance: str | None = None
+    moves: int = 0
 
 
 def _told_noise(campaign, scale: float):
@@ -177,12 +180,17 @@ def _posterior(spec: ReplicateSpec, prepared, init, model_kw: Mapping[str, Any],
         cm = build_model(prepared, init=init, **model_kw)
         # No compilation: a replicate's model is new each time, and compiling it with numba
         # cost more than the whole optimization evaluated in Python.
-        tree = laplace(cm, draws=spec.draws, seed=post_seed, mode="FAST_COMPILE", importance=spec.importance)
+        tree = laplace(cm, draws=spec.draws, seed=post_seed, mode="FAST_COMPILE", importance=spec.importance,
+                       moves=spec.moves)
         post = tree["posterior"].to_dataset()
         sampler = {"optimizer": tree.attrs.get("optimizer"), "n_gradient": tree.attrs.get("n_gradient")}
         if spec.importance is not None:
             sampler |= {k: tree.attrs.get(k) for k in ("importance", "pareto_k", "importance_ess", "mean_log_ratio",
                                                        "outside_domain")}
+        if spec.moves:
+            sampler |= {k: tree.attrs.get(k) for k in ("moves", "persistence", "move_acceptance",
+                                                       "mean_log_ratio_before", "mean_log_ratio_after",
+                                                       "outside_domain_after")}
         return post, 1, draw_loglik(cm, post), sampler, cm
     import json
 

@@ -93,6 +93,7 @@ def run_calibration(
     scheduler: str = "local", workers: int | None = None, noise_scale: float = 1.0, prior_shift_sd: float = 0.0,
     noise: str = "auto", prior_scale: float = 1.0, free: Sequence[str] | None = None, progress: bool | Callable[[str], None] = True, indices: Sequence[int] | None = None,
     provenance: Mapping[str, Any] | None = None, retry_failed: bool = False, importance: str | None = None,
+    moves: int = 0,
 ) -> dict[str, Any]:
     """Simulation-based calibration of the Bayesian multiple fit on a plan.
 
@@ -145,6 +146,11 @@ def run_calibration(
         Laplace only: :func:`bayesaero.bayes.laplace.laplace_pymc`'s ``importance`` (each
         replicate's PSIS k-hat in its ``sampler`` facts; "resample" ranks the truth among
         importance-resampled draws).
+    moves : int
+        Laplace only: :func:`bayesaero.bayes.laplace.laplace_pymc`'s ``moves``, the
+        preconditioned Crank-Nicolson steps that move the Gaussian's draws towards the
+        posterior (0: the Gaussian's draws; 2 corrects the log-likelihood's ranks on the
+        built-in Basic Finner, docs/BAYES.md).
 
     Returns
     -------
@@ -180,10 +186,15 @@ def run_calibration(
             raise InputError(Problem("importance", f"is 'diagnose' or 'resample', with the Laplace method only "
                                                    f"(got {importance!r} with {method!r})"))
         settings["importance"] = importance
+    if moves:  # only when given, as importance
+        if method != "laplace" or not (isinstance(moves, int) and moves > 0):
+            raise InputError(Problem("moves", f"is a whole number above 0, with the Laplace method only "
+                                              f"(got {moves!r} with {method!r})"))
+        settings["moves"] = moves
     todo = range(replicates) if indices is None else sorted(set(int(i) for i in indices if 0 <= int(i) < replicates))
     tasks = [Task(f"rep-{i:05d}", ReplicateSpec(plan, prior, quantities, i, seed, method, draws, tune, chains,
                                                noise_only, noise_scale, prior_shift_sd, noise,
-                                               truth0 if noise_only else None, importance),
+                                               truth0 if noise_only else None, importance, moves),
                   fingerprint(settings, i)) for i in todo]
     run = run_many(tasks, run_replicate, scheduler=scheduler, workers=workers, out_dir=out / "replicates",
                    progress=progress, label="calibrate", retry_failed=retry_failed)
@@ -300,6 +311,7 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
     timing = [t for t in timing if isinstance(t, (int, float))]
     redrawn = sum(len(r.get("rejected_truths") or []) for r in done)
     khat = np.array([r["sampler"]["pareto_k"] for r in done if (r.get("sampler") or {}).get("pareto_k") is not None])
+    moved = [r["sampler"] for r in done if (r.get("sampler") or {}).get("moves")]
     return {
         "schema": SCHEMA, "settings": dict(settings), "n_replicates": replicates, "n_done": len(done),
         "n_failed": len(failed), "failures": failed, "verdict": verdict, "reasons": reasons, "pooled": pooled,
@@ -314,6 +326,12 @@ def summarize(out: Path, replicates: int, settings: Mapping[str, Any], names: Se
             "share_above_0.7": float(np.mean(khat > 0.7)),
             "why": "PSIS k-hat of the Laplace draws against the model's density, per replicate: above 0.7 the "
                    "Gaussian is no usable proposal for that posterior (Vehtari et al. 2024)"},
+        "moves": None if not moved else {
+            "n": len(moved), "moves": moved[0]["moves"],
+            **{f"{k}_median": float(np.median([m[k] for m in moved]))
+               for k in ("move_acceptance", "mean_log_ratio_before", "mean_log_ratio_after")},
+            "why": "preconditioned Crank-Nicolson steps from the Laplace draws towards the posterior: the mean log "
+                   "ratio of the posterior's density to the Gaussian's over the draws rises as they move"},
         "replicate_wall_s": {"mean": float(np.mean(timing)) if timing else None,
                              "median": float(np.median(timing)) if timing else None,
                              "total": float(np.sum(timing)) if timing else None},

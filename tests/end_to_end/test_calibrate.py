@@ -217,17 +217,24 @@ def test_a_replicate_whose_fit_did_not_converge_fails_with_the_fits_note(tiny_pl
     assert doc["fit"]["converged"] and doc["start"] == "least-squares fit" and isinstance(doc["fit"]["notes"], list)
 
 
-def test_importance_diagnostics_are_recorded_per_replicate(tiny_plan, tmp_path):
-    """``importance="diagnose"``: each Laplace replicate records the PSIS k-hat of its draws
-    against the model's density, and calibration.json summarizes them; with NUTS the option
-    is refused before anything runs."""
-    with pytest.raises(InputError, match="importance"):
-        run_calibration(tiny_plan, tmp_path / "nuts", replicates=1, scheduler="none", progress=False,
-                        importance="diagnose", **(OPTIONS | {"method": "nuts"}))
+def test_importance_and_move_diagnostics_are_recorded_per_replicate(tiny_plan, tmp_path):
+    """``importance="diagnose"`` with ``moves=1``: each Laplace replicate records the PSIS
+    k-hat of its Gaussian draws against the model's density and the acceptance and mean log
+    ratios of the moves after them, and calibration.json summarizes both; with NUTS either
+    option is refused before anything runs."""
+    for option in ({"importance": "diagnose"}, {"moves": 1}):
+        with pytest.raises(InputError, match=next(iter(option))):
+            run_calibration(tiny_plan, tmp_path / "nuts", replicates=1, scheduler="none", progress=False,
+                            **option, **(OPTIONS | {"method": "nuts"}))
     assert not (tmp_path / "nuts" / "replicates").exists()
     doc = run_calibration(tiny_plan, tmp_path / "is", replicates=1, scheduler="none", progress=False,
-                          importance="diagnose", **OPTIONS)
+                          importance="diagnose", moves=1, **OPTIONS)
     rep = _values(tmp_path / "is")["rep-00000"]["value"]
     k = rep["sampler"]["pareto_k"]
     assert rep["sampler"]["importance"] == "diagnose" and np.isfinite(k) and rep["sampler"]["importance_ess"] > 1
     assert doc["importance"]["n"] == 1 and doc["importance"]["pareto_k_max"] == k
+    moved = rep["sampler"]
+    assert moved["moves"] == 1 and 0.0 < moved["move_acceptance"] <= 1.0
+    assert moved["mean_log_ratio_before"] == pytest.approx(rep["sampler"]["mean_log_ratio"])
+    assert doc["moves"]["n"] == 1 and doc["moves"]["move_acceptance_median"] == moved["move_acceptance"]
+    assert doc["settings"]["moves"] == 1

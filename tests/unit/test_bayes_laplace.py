@@ -102,3 +102,71 @@ def test_importance_ratios_diagnose_and_resampling_corrects_a_skewed_posterior()
         pm.Normal("y", mu, 2.0, observed=y)
     exact_gauss = laplace_pymc(conjugate, draws=500, mode="FAST_COMPILE", importance="diagnose")
     assert abs(exact_gauss.attrs["mean_log_ratio"]) < 1e-6 and exact_gauss.attrs["importance_ess"] > 499
+
+
+def _skewed_scale_model():
+    """The scale of 10 N(0, s^2) observations under a HalfNormal(5) prior and its exact
+    posterior mean and sd of s (grid quadrature)."""
+    from scipy import stats
+
+    y = np.random.default_rng(1).normal(0.0, 1.0, 10)
+    with pm.Model() as model:
+        s = pm.HalfNormal("s", 5.0)
+        pm.Normal("y", 0.0, s, observed=y)
+    grid = np.linspace(1e-3, 6.0, 200_001)
+    lp = stats.halfnorm(scale=5.0).logpdf(grid) + stats.norm(0.0, grid[:, None]).logpdf(y).sum(axis=1)
+    w = np.exp(lp - lp.max())
+    w /= w.sum()
+    mean = float((grid * w).sum())
+    return model, mean, float(np.sqrt((w * (grid - mean) ** 2).sum()))
+
+
+#: After 20 moves the tails of the skewed posterior are still filling: its sd was 1.9 % short
+#: at 2000 draws and 4.9 % at 4000 (other draws; measured), 0.6 % after 50 moves.
+MOVED_SD_REL = 0.10
+
+
+def test_moves_carry_the_gaussian_draws_to_a_skewed_posterior():
+    """The skewed posterior of the test above (exact mean of s 0.769 and sd 0.208; the
+    Gaussian's 0.721 and 0.173 at 4000 draws). The moves leave the posterior invariant and start from the
+    Gaussian, so the draws approach it step by step: after 5 steps the mean's error is under
+    half the Gaussian's (measured 0.754), after 20 the mean is within 0.02 (measured 0.768,
+    sd 0.204; Monte Carlo sd of the mean about 0.006 at 2000 draws) and the sd within
+    :data:`MOVED_SD_REL`. The mean log ratio of the density to the Gaussian's rises as the
+    draws move."""
+    model, exact_mean, exact_sd = _skewed_scale_model()
+    gauss = laplace_pymc(model, draws=2000, seed=2, mode="FAST_COMPILE")
+    few = laplace_pymc(model, draws=2000, seed=2, mode="FAST_COMPILE", moves=5)
+    more = laplace_pymc(model, draws=2000, seed=2, mode="FAST_COMPILE", moves=20)
+    gauss_error = abs(float(gauss["posterior"]["s"].mean()) - exact_mean)
+    assert gauss_error > 0.04
+    assert abs(float(few["posterior"]["s"].mean()) - exact_mean) < 0.5 * gauss_error
+    s = more["posterior"]["s"].values.ravel()
+    assert abs(s.mean() - exact_mean) < 0.02
+    assert s.std() == pytest.approx(exact_sd, rel=MOVED_SD_REL)
+    assert s.std() > float(gauss["posterior"]["s"].std())
+    for t in (few, more):
+        assert t.attrs["mean_log_ratio_after"] > t.attrs["mean_log_ratio_before"]
+        assert 0.2 < t.attrs["move_acceptance"] < 1.0 and t.attrs["outside_domain_after"] == 0
+    assert more.attrs["moves"] == 20
+
+
+def test_moves_keep_an_exact_gaussian_posterior_and_check_their_options():
+    """For a Gaussian posterior the density ratio to the Laplace Gaussian is constant, so
+    every proposal is accepted and the draws stay draws of the same posterior (mean and sd
+    within the Monte Carlo tolerance of 4000 draws)."""
+    y = np.random.default_rng(4).normal(1.0, 2.0, 25)
+    with pm.Model() as model:
+        mu = pm.Normal("mu", 0.0, 10.0)
+        pm.Normal("y", mu, 2.0, observed=y)
+    tree = laplace_pymc(model, draws=4000, seed=3, mode="FAST_COMPILE", moves=2)
+    prec = 1 / 10.0**2 + y.size / 2.0**2
+    mean = (y.sum() / 2.0**2) / prec
+    draws = tree["posterior"]["mu"].values.ravel()
+    assert tree.attrs["move_acceptance"] == 1.0
+    assert abs(draws.mean() - mean) < MC_REL * prec**-0.5
+    assert draws.std() == pytest.approx(prec**-0.5, rel=MC_REL)
+    with pytest.raises(ValueError, match="moves"):
+        laplace_pymc(model, draws=10, moves=-1)
+    with pytest.raises(ValueError, match="persistence"):
+        laplace_pymc(model, draws=10, moves=1, persistence=1.0)

@@ -75,35 +75,6 @@ def test_mode_is_found_from_a_far_start(monkeypatch):
     assert np.max(np.abs(far["posterior"]["x"].mean("draw").values / sd)) > 1.0
 
 
-def test_importance_ratios_diagnose_and_resampling_corrects_a_skewed_posterior():
-    """The scale of 10 N(0, s^2) observations under a HalfNormal(5) prior: the posterior of
-    log s is skewed, so the Gaussian's mean of s is 0.721 against the exact 0.769 (grid
-    quadrature). PSIS k-hat 0.41 (below 0.7: a usable proposal, measured) and the resampled
-    draws' mean within 0.02 of the exact one (Monte Carlo sd about 0.005 at 4000 draws of
-    ESS 3500). For an exact Gaussian posterior the log ratios vanish."""
-    from scipy import stats
-
-    y = np.random.default_rng(1).normal(0.0, 1.0, 10)
-    with pm.Model() as model:
-        s = pm.HalfNormal("s", 5.0)
-        pm.Normal("y", 0.0, s, observed=y)
-    grid = np.linspace(1e-3, 6.0, 200_001)
-    lp = stats.halfnorm(scale=5.0).logpdf(grid) + stats.norm(0.0, grid[:, None]).logpdf(y).sum(axis=1)
-    w = np.exp(lp - lp.max())
-    exact = float((grid * w).sum() / w.sum())
-    gauss = laplace_pymc(model, draws=4000, seed=2, mode="FAST_COMPILE", importance="diagnose")
-    resampled = laplace_pymc(model, draws=4000, seed=2, mode="FAST_COMPILE", importance="resample")
-    assert gauss.attrs["pareto_k"] < 0.7 and gauss.attrs["importance_ess"] > 2000
-    assert abs(float(gauss["posterior"]["s"].mean()) - exact) > 0.04
-    assert abs(float(resampled["posterior"]["s"].mean()) - exact) < 0.02
-
-    with pm.Model() as conjugate:
-        mu = pm.Normal("mu", 0.0, 10.0)
-        pm.Normal("y", mu, 2.0, observed=y)
-    exact_gauss = laplace_pymc(conjugate, draws=500, mode="FAST_COMPILE", importance="diagnose")
-    assert abs(exact_gauss.attrs["mean_log_ratio"]) < 1e-6 and exact_gauss.attrs["importance_ess"] > 499
-
-
 def _skewed_scale_model():
     """The scale of 10 N(0, s^2) observations under a HalfNormal(5) prior and its exact
     posterior mean and sd of s (grid quadrature)."""
@@ -119,6 +90,27 @@ def _skewed_scale_model():
     w /= w.sum()
     mean = float((grid * w).sum())
     return model, mean, float(np.sqrt((w * (grid - mean) ** 2).sum()))
+
+
+def test_importance_ratios_diagnose_and_resampling_corrects_a_skewed_posterior():
+    """The scale of 10 N(0, s^2) observations under a HalfNormal(5) prior: the posterior of
+    log s is skewed, so the Gaussian's mean of s is 0.721 against the exact 0.769 (grid
+    quadrature). PSIS k-hat 0.41 (below 0.7: a usable proposal, measured) and the resampled
+    draws' mean within 0.02 of the exact one (Monte Carlo sd about 0.005 at 4000 draws of
+    ESS 3500). For an exact Gaussian posterior the log ratios vanish."""
+    model, exact, _ = _skewed_scale_model()
+    y = np.random.default_rng(1).normal(0.0, 1.0, 10)
+    gauss = laplace_pymc(model, draws=4000, seed=2, mode="FAST_COMPILE", importance="diagnose")
+    resampled = laplace_pymc(model, draws=4000, seed=2, mode="FAST_COMPILE", importance="resample")
+    assert gauss.attrs["pareto_k"] < 0.7 and gauss.attrs["importance_ess"] > 2000
+    assert abs(float(gauss["posterior"]["s"].mean()) - exact) > 0.04
+    assert abs(float(resampled["posterior"]["s"].mean()) - exact) < 0.02
+
+    with pm.Model() as conjugate:
+        mu = pm.Normal("mu", 0.0, 10.0)
+        pm.Normal("y", mu, 2.0, observed=y)
+    exact_gauss = laplace_pymc(conjugate, draws=500, mode="FAST_COMPILE", importance="diagnose")
+    assert abs(exact_gauss.attrs["mean_log_ratio"]) < 1e-6 and exact_gauss.attrs["importance_ess"] > 499
 
 
 #: After 20 moves the tails of the skewed posterior are still filling: its sd was 1.9 % short

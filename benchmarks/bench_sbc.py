@@ -73,7 +73,8 @@ def _brief(doc: dict, wall: float) -> dict:
             "truths_redrawn": doc["truths_redrawn"]["count"], "fit_not_converged": doc["fit_not_converged"],
             "replicate_wall_s": doc["replicate_wall_s"], "run_wall_s": wall,
             "wall_per_replicate_s": wall / max(1, doc["run"]["n_tasks"] - doc["run"]["n_reused"]),
-            "n_reused": doc["run"]["n_reused"], "settings": doc["settings"]}
+            "n_reused": doc["run"]["n_reused"], "settings": doc["settings"],
+            **{k: doc[k] for k in ("moves", "importance") if doc.get(k)}}
 
 
 def _paired(nuts_dir: Path, control_dir: Path) -> dict:

@@ -19,7 +19,7 @@ Usage::
    first ``--serial K`` of them (default all) with ``--scheduler none`` into a second
    folder: the wall times of the same K replicates both ways, their ratio, and whether
    the replicate documents are equal.
-3. **A paired Laplace control** (``--laplace-control N``): Laplace (200 draws) on the same
+3. **A paired Laplace control** (``--laplace-control N``): Laplace (``--laplace-draws``, 200) on the same
    reduced plan and seeds as the NUTS run, replicates 0..N-1 into ``laplace-control/``.
    Replicate i draws its truth and noise from ``SeedSequence([seed, i])`` whatever the
    method, so the two see the same campaigns: per quantity the median ratio of their
@@ -206,7 +206,8 @@ def main(argv=None) -> int:
         if args.laplace_control:
             t = time.perf_counter()
             control = run_calibration(reduced, work / "laplace-control", replicates=args.laplace_control,
-                                      method="laplace", draws=200, scheduler="local", workers=args.workers, **common)
+                                      method="laplace", draws=args.laplace_draws, scheduler="local", workers=args.workers,
+                                      **common)
             result["nuts_reduced"]["laplace_control"] = {"summary": _brief(control, time.perf_counter() - t),
                                                          "paired": _paired(work / "nuts-dask", work / "laplace-control")}
     write_text_atomic(args.out, json.dumps(result, indent=1, default=float) + "\n")

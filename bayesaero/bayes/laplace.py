@@ -394,6 +394,12 @@ def _value_logp(pymc_model: pm.Model, compile_kw: dict):
     return log_p
 
 
+def _mean_finite(a: np.ndarray) -> float:
+    """Mean of the finite entries (-inf when none is)."""
+    f = np.isfinite(a)
+    return float(np.mean(a[f])) if f.any() else -np.inf
+
+
 def _importance(log_r: np.ndarray, rng: np.random.Generator, draws: int,
                 resample: bool) -> tuple[np.ndarray, dict]:
     """PSIS of the Gaussian draws against the model's density (see :func:`laplace_pymc`'s ``importance``).
@@ -411,8 +417,7 @@ def _importance(log_r: np.ndarray, rng: np.random.Generator, draws: int,
     wts = np.exp(lw - np.max(lw))
     wts /= wts.sum()
     out = {"importance": "resample" if resample else "diagnose", "pareto_k": float(khat),
-           "importance_ess": float(1.0 / np.sum(wts**2)), "mean_log_ratio": float(np.mean(log_r[finite]) if finite.any()
-                                                                                  else -np.inf),
+           "importance_ess": float(1.0 / np.sum(wts**2)), "mean_log_ratio": _mean_finite(log_r),
            "outside_domain": int((~finite).sum()), "proposals": int(log_r.size)}
     pick = np.arange(log_r.size)
     if resample:
@@ -431,12 +436,7 @@ def _pcn_moves(u: np.ndarray, log_r: np.ndarray, log_ratio, rng: np.random.Gener
     ratio before and after (finite draws) with the number outside the domain after.
     """
     u, log_r = u.copy(), log_r.copy()
-
-    def mean_finite(a):
-        f = np.isfinite(a)
-        return float(np.mean(a[f])) if f.any() else -np.inf
-
-    before = mean_finite(log_r)
+    before = _mean_finite(log_r)
     accepted = 0
     c = np.sqrt(1.0 - rho**2)
     for _ in range(moves):
@@ -447,7 +447,7 @@ def _pcn_moves(u: np.ndarray, log_r: np.ndarray, log_ratio, rng: np.random.Gener
             if np.isfinite(lr) and np.log(rng.uniform()) < lr - log_r[j]:
                 u[j], log_r[j] = prop, lr
                 accepted += 1
-    return u, accepted / (moves * u.shape[0]), before, {"mean": mean_finite(log_r),
+    return u, accepted / (moves * u.shape[0]), before, {"mean": _mean_finite(log_r),
                                                          "outside": int((~np.isfinite(log_r)).sum())}
 
 

@@ -41,6 +41,11 @@ Known pitfalls of this stack, handled here
   it (they get the parent's ``BAYESAERO_CACHE``). On a remote cluster each worker warms
   its own cache in :meth:`WorkerSetup.setup` under a file lock, so workers sharing a
   home directory never compile concurrently.
+* **Dask's statistical profiler is stopped on every worker.** Every 10 ms it walks the
+  running task's stack while holding the GIL; measured on a NUTS replicate of the
+  reduced Basic Finner (docs/BAYES.md), it made nutpie's compilation of the model, pure
+  Python, take 34-47 s instead of 21 s. Nothing here reads its profiles (there is no
+  dashboard). :meth:`WorkerSetup.setup` stops it, so remote workers lose it too.
 * **No forked chains inside daemonic workers.** Dask worker processes are daemonic and
   a daemonic process may not start child processes: a task that samples a posterior
   must use one chain, or sample its chains sequentially (``cores=1``), never a
@@ -351,8 +356,28 @@ def locked_warm_engine_cache(cache: Path | None = None) -> None:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+#: The periodic callbacks of a Dask worker that run its statistical profiler.
+PROFILER_CALLBACKS = ("profile", "profile-cycle")
+
+
+def stop_worker_profiler(worker: Any) -> list[str]:
+    """Stop a Dask worker's statistical profiler (see the module docstring); the callbacks stopped.
+
+    The plugin's ``setup`` runs on the worker's event loop, where its periodic callbacks
+    may be stopped.
+    """
+    callbacks = getattr(worker, "periodic_callbacks", {})
+    stopped = []
+    for name in PROFILER_CALLBACKS:
+        pc = callbacks.pop(name, None)
+        if pc is not None:
+            pc.stop()
+            stopped.append(name)
+    return stopped
+
+
 class WorkerSetup(WorkerPlugin):
-    """Worker plugin: a PyTensor compile folder per worker, the engine cache, no threads.
+    """Worker plugin: a PyTensor compile folder per worker, the engine cache, no threads, no profiler.
 
     Registered by :func:`run_many` on every current and future worker of the cluster
     (``Client.register_plugin``); ``setup`` runs in the worker process before its first
@@ -389,6 +414,7 @@ class WorkerSetup(WorkerPlugin):
         # One thread per worker process: numba/BLAS threads would compete with the other workers.
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
             os.environ.setdefault(var, "1")
+        stop_worker_profiler(worker)
         if self.bayesaero_cache:
             os.environ["BAYESAERO_CACHE"] = self.bayesaero_cache
         if self.warm:

@@ -7,6 +7,7 @@ Usage::
                                    [--nuts-trials case1,case2,case5] [--nuts-duration 0.15] [--work DIR]
                                    [--noise-only] [--prior-scale F] [--importance resample]
                                    [--retry-failed] [--wrong-noise-scale K] [--wrong-prior-shift S]
+                                   [--two-processes]
 
 1. **Laplace, built-in Basic Finner** (5 trials, 0.3 s, the fit's 14 weights): ``N``
    replicates (issue 13 asks at least 400) on a local cluster of ``--workers`` processes;
@@ -19,6 +20,10 @@ Usage::
    first ``--serial K`` of them (default all) with ``--scheduler none`` into a second
    folder: the wall times of the same K replicates both ways, their ratio, and whether
    the replicate documents are equal.
+   ``--two-processes`` times the same K replicates once more as two plain processes
+   at once, each ``--scheduler none`` on half of them (``nuts-pair-0/``,
+   ``nuts-pair-1/``): what two cores of this machine allow without Dask, so the
+   speed-up's shortfall from 2x splits into the machine's part and Dask's.
 3. **A paired Laplace control** (``--laplace-control N``): Laplace (``--laplace-draws``, 200) on the same
    reduced plan and seeds as the NUTS run, replicates 0..N-1 into ``laplace-control/``.
    Replicate i draws its truth and noise from ``SeedSequence([seed, i])`` whatever the
@@ -110,6 +115,30 @@ def _paired(nuts_dir: Path, control_dir: Path) -> dict:
                                            "n_intervals": int(len(weights))}}
 
 
+def _serial_part(plan, out_dir: Path, replicates: int, indices: list[int], opts: dict) -> None:
+    """One of the ``--two-processes`` halves: a plain ``--scheduler none`` run in a process of its own."""
+    from bayesaero.calibrate import run_calibration
+
+    run_calibration(plan, out_dir, replicates=replicates, indices=indices, scheduler="none", **opts)
+
+
+def _two_processes(plan, work: Path, k: int, opts: dict) -> float:
+    """Wall time of the first ``k`` replicates split over two spawned processes that run at once."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")  # a fresh interpreter each, as a user's two shells would be
+    halves = [list(range(0, k, 2)), list(range(1, k, 2))]
+    t = time.perf_counter()
+    procs = [ctx.Process(target=_serial_part, args=(plan, work / f"nuts-pair-{i}", k, h, opts)) for i, h in enumerate(halves)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    if any(p.exitcode != 0 for p in procs):
+        raise SystemExit(f"--two-processes: a half exited with {[p.exitcode for p in procs]}")
+    return time.perf_counter() - t
+
+
 def main(argv=None) -> int:
     from bayesaero.calibrate import run_calibration
     from bayesaero.calibrate.replicate import equal_results
@@ -122,6 +151,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--serial", type=int, default=None,
                     help="NUTS: time the first K replicates on the cluster and with --scheduler none (default: all)")
+    ap.add_argument("--two-processes", action="store_true",
+                    help="NUTS: time the K replicates also as two plain serial processes at once (the machine's own limit)")
     ap.add_argument("--nuts-trials", default="case1,case2,case5", help="NUTS: the plan's trials kept")
     ap.add_argument("--nuts-duration", type=float, default=0.15, help="NUTS: each kept trial cut to this, s")
     ap.add_argument("--laplace-control", type=int, default=0,
@@ -186,6 +217,9 @@ def main(argv=None) -> int:
         dask_doc, t_dask = timed("wall_dask_s", out_dir=work / "nuts-dask", replicates=k, scheduler="local",
                                  workers=args.workers)
         serial_doc, t_serial = timed("wall_serial_s", out_dir=work / "nuts-serial", replicates=k, scheduler="none")
+        if args.two_processes and "wall_two_processes_s" not in timing:
+            timing["wall_two_processes_s"] = _two_processes(reduced, work, k, dict(opts, progress=False))
+            write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
         if k < args.nuts:
             t = time.perf_counter()
             dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=args.nuts, scheduler="local",
@@ -198,11 +232,21 @@ def main(argv=None) -> int:
             if q.is_file() and a["status"] == "done":
                 b = json.loads(q.read_text())
                 same.append(b["status"] == "done" and equal_results(a["value"], b["value"]))
+        pair_same = []
+        for i in (0, 1):
+            for q in sorted((work / f"nuts-pair-{i}" / "replicates").glob("rep-*.json")):
+                a, b = (json.loads(x.read_text()) for x in (q, work / "nuts-serial" / "replicates" / q.name))
+                pair_same.append(a["status"] == b["status"] == "done" and equal_results(a["value"], b["value"]))
         result["nuts_reduced"] = {"dask": _brief(dask_doc, t_dask if k == args.nuts else t_rest),
                                   "serial": _brief(serial_doc, t_serial), "timed_replicates": k,
                                   "wall_dask_s": t_dask, "wall_serial_s": t_serial,
                                   "speedup": t_serial / t_dask if t_dask > 0 else None,
                                   "replicates_equal": f"{sum(same)} of {len(same)}"}
+        if "wall_two_processes_s" in timing:
+            t_pair = timing["wall_two_processes_s"]
+            result["nuts_reduced"] |= {"wall_two_processes_s": t_pair, "speedup_two_processes": t_serial / t_pair,
+                                       "dask_over_two_processes": t_pair / t_dask,
+                                       "two_processes_equal_serial": f"{sum(pair_same)} of {len(pair_same)}"}
         if args.laplace_control:
             t = time.perf_counter()
             control = run_calibration(reduced, work / "laplace-control", replicates=args.laplace_control,

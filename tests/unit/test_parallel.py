@@ -23,7 +23,19 @@ def square_task(args):
         exc = ValueError(f"negative input {args['x']}")
         exc.add_note("started from the nominal weights")  # context a task attaches (PEP 678)
         raise exc
-    return {"y": args["x"] ** 2 + 0.5, "pid": os.getpid(), "flags": os.environ.get("PYTENSOR_FLAGS", "")}
+    return {"y": args["x"] ** 2 + 0.5, "pid": os.getpid(), "flags": os.environ.get("PYTENSOR_FLAGS", ""),
+            "profiler": _running_profiler()}
+
+
+def _running_profiler():
+    """The worker's running statistical-profiler callbacks (None outside a worker)."""
+    from distributed import get_worker
+
+    try:
+        worker = get_worker()
+    except ValueError:
+        return None
+    return sorted(k for k, pc in worker.periodic_callbacks.items() if k.startswith("profile") and pc.is_running())
 
 
 def interrupting_task(args):
@@ -77,6 +89,13 @@ def test_each_worker_gets_its_own_pytensor_compile_folder(resumed_cluster_run):
     assert all("base_compiledir=" in f for f in by_pid.values())
     if len(by_pid) == 2:  # both workers ran a task: their folders differ
         assert len(set(by_pid.values())) == 2
+
+
+def test_the_workers_statistical_profiler_is_stopped(resumed_cluster_run):
+    """Dask profiles every worker by default (a stack walk under the GIL every 10 ms): ours run without it."""
+    _, run, _, _ = resumed_cluster_run
+    fresh = [r.value for r in run.results.values() if not r.reused]
+    assert fresh and all(v["profiler"] == [] for v in fresh)
 
 
 def test_a_failed_task_is_recorded_with_its_reason_and_is_final(tmp_path):

@@ -46,6 +46,12 @@ Known pitfalls of this stack, handled here
   reduced Basic Finner (docs/BAYES.md), it made nutpie's compilation of the model, pure
   Python, take 34-47 s instead of 21 s. Nothing here reads its profiles (there is no
   dashboard). :meth:`WorkerSetup.setup` stops it, so remote workers lose it too.
+* **Local workers keep glibc's default allocator settings.** Dask's nannies spawn their
+  workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (to give freed memory back to the system),
+  which also fixes glibc's mmap threshold at 128 kB: the engine's arrays are then mapped
+  and unmapped at every call. :func:`run_many`'s LocalCluster leaves it unset (8 NUTS
+  replicates: 802 s with it, 724 s without); for the workers of a running scheduler it is
+  the cluster's own configuration.
 * **No forked chains inside daemonic workers.** Dask worker processes are daemonic and
   a daemonic process may not start child processes: a task that samples a posterior
   must use one chain, or sample its chains sequentially (``cores=1``), never a
@@ -356,6 +362,9 @@ def locked_warm_engine_cache(cache: Path | None = None) -> None:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+#: glibc's trim threshold, which Dask's nannies set for the workers they spawn (see ``_run_dask``).
+MALLOC_TRIM = "MALLOC_TRIM_THRESHOLD_"
+
 #: The periodic callbacks of a Dask worker that run its statistical profiler.
 PROFILER_CALLBACKS = ("profile", "profile-cycle")
 
@@ -546,6 +555,7 @@ def run_many(
 
 
 def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, finish) -> RunSummary:
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     from .engine.codegen import cache_dir
@@ -559,9 +569,14 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
         # The scheduler's HTTP server (metrics) starts even without a dashboard, by default on
         # port 8787: with another cluster on the machine it warns and moves, and the warning is
         # an error under the tests' filterwarnings. A free port (":0") avoids both.
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},
-                               silence_logs=logging.CRITICAL)
+        # Dask's nannies spawn workers with MALLOC_TRIM_THRESHOLD_=65536, which also turns off
+        # glibc's dynamic mmap threshold: every array above 128 kB is then mapped and unmapped
+        # anew. Measured on 8 NUTS replicates (docs/BAYES.md): 802 s with it, 724 s without.
+        # A value in this process's environment is still passed on.
+        with dask.config.set({f"distributed.nanny.pre-spawn-environ.{MALLOC_TRIM}": None}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},
+                                   silence_logs=logging.CRITICAL)
         client = Client(cluster)
         setup = WorkerSetup(bayesaero_cache=str(cache_dir()), warm=False)
     else:

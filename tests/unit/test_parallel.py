@@ -24,7 +24,7 @@ def square_task(args):
         exc.add_note("started from the nominal weights")  # context a task attaches (PEP 678)
         raise exc
     return {"y": args["x"] ** 2 + 0.5, "pid": os.getpid(), "flags": os.environ.get("PYTENSOR_FLAGS", ""),
-            "profiler": _running_profiler()}
+            "profiler": _running_profiler(), "malloc_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_")}
 
 
 def _running_profiler():
@@ -96,6 +96,14 @@ def test_the_workers_statistical_profiler_is_stopped(resumed_cluster_run):
     _, run, _, _ = resumed_cluster_run
     fresh = [r.value for r in run.results.values() if not r.reused]
     assert fresh and all(v["profiler"] == [] for v in fresh)
+
+
+@pytest.mark.skipif("MALLOC_TRIM_THRESHOLD_" in os.environ, reason="a value set by the user is passed on")
+def test_local_workers_keep_glibcs_default_trim_threshold(resumed_cluster_run):
+    """Dask's nannies would spawn them with MALLOC_TRIM_THRESHOLD_=65536 (fixed mmap threshold)."""
+    _, run, _, _ = resumed_cluster_run
+    fresh = [r.value for r in run.results.values() if not r.reused]
+    assert fresh and all(v["malloc_trim"] is None for v in fresh)
 
 
 def test_a_failed_task_is_recorded_with_its_reason_and_is_final(tmp_path):

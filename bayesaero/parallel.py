@@ -50,7 +50,7 @@ Known pitfalls of this stack, handled here
   workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (to give freed memory back to the system),
   which also fixes glibc's mmap threshold at 128 kB: the engine's arrays are then mapped
   and unmapped at every call. :func:`run_many`'s LocalCluster leaves it unset (8 NUTS
-  replicates: 802 s with it, 724 s without); for the workers of a running scheduler it is
+  replicates: 802 s with it, 724 s and 691 s without); for the workers of a running scheduler it is
   the cluster's own configuration.
 * **No forked chains inside daemonic workers.** Dask worker processes are daemonic and
   a daemonic process may not start child processes: a task that samples a posterior
@@ -571,7 +571,7 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
         # an error under the tests' filterwarnings. A free port (":0") avoids both.
         # Dask's nannies spawn workers with MALLOC_TRIM_THRESHOLD_=65536, which also turns off
         # glibc's dynamic mmap threshold: every array above 128 kB is then mapped and unmapped
-        # anew. Measured on 8 NUTS replicates (docs/BAYES.md): 802 s with it, 724 s without.
+        # anew. Measured on 8 NUTS replicates (docs/BAYES.md): 802 s with it, 724 s and 691 s without.
         # A value in this process's environment is still passed on.
         with dask.config.set({f"distributed.nanny.pre-spawn-environ.{MALLOC_TRIM}": None}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,

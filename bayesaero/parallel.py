@@ -369,20 +369,17 @@ MALLOC_TRIM = "MALLOC_TRIM_THRESHOLD_"
 PROFILER_CALLBACKS = ("profile", "profile-cycle")
 
 
-def stop_worker_profiler(worker: Any) -> list[str]:
-    """Stop a Dask worker's statistical profiler (see the module docstring); the callbacks stopped.
+def stop_worker_profiler(worker: Any) -> None:
+    """Stop a Dask worker's statistical profiler (see the module docstring).
 
     The plugin's ``setup`` runs on the worker's event loop, where its periodic callbacks
     may be stopped.
     """
     callbacks = getattr(worker, "periodic_callbacks", {})
-    stopped = []
     for name in PROFILER_CALLBACKS:
         pc = callbacks.pop(name, None)
         if pc is not None:
             pc.stop()
-            stopped.append(name)
-    return stopped
 
 
 class WorkerSetup(WorkerPlugin):

@@ -225,18 +225,19 @@ def main(argv=None) -> int:
             dask_doc = run_calibration(reduced, work / "nuts-dask", replicates=args.nuts, scheduler="local",
                                        workers=args.workers, **opts)
             t_rest = time.perf_counter() - t
-        same = []
-        for p in sorted((work / "nuts-dask" / "replicates").glob("rep-*.json")):
-            a = json.loads(p.read_text())
-            q = work / "nuts-serial" / "replicates" / p.name
-            if q.is_file() and a["status"] == "done":
-                b = json.loads(q.read_text())
-                same.append(b["status"] == "done" and equal_results(a["value"], b["value"]))
-        pair_same = []
-        for i in (0, 1):
-            for q in sorted((work / f"nuts-pair-{i}" / "replicates").glob("rep-*.json")):
-                a, b = (json.loads(x.read_text()) for x in (q, work / "nuts-serial" / "replicates" / q.name))
-                pair_same.append(a["status"] == b["status"] == "done" and equal_results(a["value"], b["value"]))
+        def equal_to_serial(folder: str) -> list[bool]:
+            """Per finished replicate of ``folder`` that the serial run also has: equal documents?"""
+            same = []
+            for p in sorted((work / folder / "replicates").glob("rep-*.json")):
+                a = json.loads(p.read_text())
+                q = work / "nuts-serial" / "replicates" / p.name
+                if q.is_file() and a["status"] == "done":
+                    b = json.loads(q.read_text())
+                    same.append(b["status"] == "done" and equal_results(a["value"], b["value"]))
+            return same
+
+        same = equal_to_serial("nuts-dask")
+        pair_same = equal_to_serial("nuts-pair-0") + equal_to_serial("nuts-pair-1")
         result["nuts_reduced"] = {"dask": _brief(dask_doc, t_dask if k == args.nuts else t_rest),
                                   "serial": _brief(serial_doc, t_serial), "timed_replicates": k,
                                   "wall_dask_s": t_dask, "wall_serial_s": t_serial,

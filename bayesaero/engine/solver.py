@@ -17,7 +17,7 @@ model's domain (non-finite state, V -> 0, beta or theta near 90 deg, alpha_t > 9
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -211,9 +211,16 @@ def _prepare(case: FlightCase, aero: AeroDescription, x0: np.ndarray, values: np
 
 
 def _run(case, aero, x0, values, h, limits, *, sens, state_time=None, mode=0, y_radar=None, y_mag=None,
-         w_radar=0.0, w_mag=None, nu=0.0, dsig=None):
+         w_radar=0.0, w_mag=None, nu=0.0, dsig=None, active=None):
+    """One integration by the compiled kernel (arguments of ``integrate``, see there).
+
+    ``active``: rows of ``aero.parameter_index`` whose sensitivities are integrated (default
+    all of them); the weights themselves are all used.
+    """
     K = codegen.kernels()
     p = _prepare(case, aero, x0, values)
+    if active is not None:
+        p = replace(p, active=np.ascontiguousarray(active, np.int64).reshape(-1, 2))
     nr, nm = case.radar_time.size, case.magnetometer_time.size
     ts = np.zeros(0) if state_time is None else np.asarray(state_time, float)
     n_p = len(DYNAMIC_STATES) + p.active.shape[0] if sens else 1

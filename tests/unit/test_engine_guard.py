@@ -83,3 +83,25 @@ def test_calibrated_step_meets_the_guard_with_fewer_steps(basic_finner_plan):
     assert cal.error_estimate["magnetometer"] <= 0.01 * 1e-7 and cal.error_estimate["radar_m_s"] <= 0.01 * 0.3
     # the prediction is the same within the guard
     assert np.max(np.abs(cal.magnetometer - default.magnetometer)) < 2e-9
+
+
+def test_sensitivities_of_a_subset_of_weights_are_the_matching_columns(basic_finner_plan):
+    """The engine's ``active`` rows (used by benchmarks/bench_step_cost.py to time the
+    sensitivity columns) select columns; they change neither the states nor the other columns."""
+    from bayesaero.engine import solver as engine_solver
+
+    tp = basic_finner_plan.trials[0]
+    case = plan_case(basic_finner_plan, tp, duration_s=0.03, mag_hz=2000.0)
+    aero = basic_finner_plan.truth
+    values, h = aero.vector, 2.5e-4
+    limits = RK4().limits(tp.x0)
+    full = engine_solver._run(case, aero, tp.x0, values, h, limits, sens=True)
+    pick = np.array([3, 7, 11])
+    part = engine_solver._run(case, aero, tp.x0, values, h, limits, sens=True, active=aero.parameter_index[pick])
+    n_x = 9
+    cols = np.r_[np.arange(n_x), n_x + pick]
+    np.testing.assert_array_equal(part[2], full[2])  # radar velocity
+    np.testing.assert_array_equal(part[4], full[4])  # magnetometer
+    assert part[3].shape == (case.radar_time.size, n_x + pick.size)
+    np.testing.assert_allclose(part[3], full[3][:, cols], rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(part[5], full[5][:, :, cols], rtol=1e-12, atol=1e-30)

@@ -566,10 +566,9 @@ def _run_dask(todo, fn, scheduler, workers, out, results, total, say, label, fin
         # The scheduler's HTTP server (metrics) starts even without a dashboard, by default on
         # port 8787: with another cluster on the machine it warns and moves, and the warning is
         # an error under the tests' filterwarnings. A free port (":0") avoids both.
-        # Dask's nannies spawn workers with MALLOC_TRIM_THRESHOLD_=65536, which also turns off
-        # glibc's dynamic mmap threshold: every array above 128 kB is then mapped and unmapped
-        # anew. Measured on 8 NUTS replicates (docs/BAYES.md): 802 s with it, 724 s and 691 s without.
-        # A value in this process's environment is still passed on.
+        # Without the nannies' trim threshold (module docstring). A None drops the key from
+        # the nannies' pre-spawn environment; a value in this process's environment is still
+        # passed on (distributed.nanny._get_env_variables).
         with dask.config.set({f"distributed.nanny.pre-spawn-environ.{MALLOC_TRIM}": None}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},

@@ -249,7 +249,8 @@ def run_one(c: BenchCampaign, folder: Path, *, fit_only: bool, draws: int, tune:
         "settings": {k: diag.get("settings", {}).get(k) for k in ("adaptation", "target_accept")},
         "divergences": diag.get("divergences"), "divergence_fraction": (diag.get("divergences") or 0) / n_draws,
         "n_sampled": len(pz), "worst": worst, "max_abs_z": worst_z,
-        "n_outside_3sd": sum(1 for r in pz.values() if r["z"] is not None and abs(r["z"]) > 3.0), "weights": pz}
+        "n_outside_3sd": sum(1 for r in pz.values() if r["z"] is not None and abs(r["z"]) > 3.0), "weights": pz,
+        "sampler_geometry": diag.get("sampler_geometry")}
     result["targets_met"] = _met(result)
     return result
 

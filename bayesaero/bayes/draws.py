@@ -153,6 +153,97 @@ def envelope_pressures(campaign_model: CampaignModel, post: xr.Dataset, *,
     return out
 
 
+#: A direction of the sampler's ``z`` is called curved when the posterior's variance along
+#: it is this many times what the whitening assumed (1 for the Gaussian at the mode) ...
+CURVED_VARIANCE_RATIO = 4.0
+#: ... or when its excess kurtosis exceeds this (0 for a Gaussian; the sampling error of
+#: the estimate from 2000 draws of a Gaussian is about 0.11, so 1 is far outside it).
+CURVED_EXCESS_KURTOSIS = 1.0
+
+
+def latent_names(campaign_model: CampaignModel) -> list[str]:
+    """What each coordinate of the sampled vector is, in the order of ``latent``.
+
+    The free weights, each pooled weight's deviation coordinates (``Cma0 contrast k``),
+    then every trial's initial states (``x0[trial,state]``): ``center + L z`` in that order.
+    """
+    cm = campaign_model
+    out = list(cm.free)
+    for n, B in cm.hierarchy_basis.items():
+        out += [f"{n} contrast {k}" for k in range(B.shape[1])]
+    out += [f"x0[{t},{s}]" for t in cm.trial_ids for s in INITIAL_STATE_NAMES]
+    return out
+
+
+def whitened_geometry(z: np.ndarray, L: np.ndarray, names: list[str], *, directions: int = 3,
+                      listed: int = 6) -> dict[str, Any]:
+    """How far a posterior is from the Gaussian its sampler was whitened for.
+
+    ``z`` (chain, draw, n) are draws of the sampler's coordinates, with ``(weights, x0) =
+    center + L z`` and ``L`` from the posterior mode's curvature, so that a Gaussian
+    posterior has ``cov(z) = I``. The eigen-decomposition of the draws' ``cov(z)`` says
+    where it is not: a linear correlation the whitening missed is an eigenvalue far
+    from 1, which a mass matrix corrects. A curved ridge shows as excess kurtosis and a
+    variance several times the mode's along a direction; no mass matrix (a linear change
+    of coordinates) removes it, and NUTS mixes slowly along it. On issue 12's benchmark
+    campaigns the widest such direction involves the yaw-drag weights (CD3, CD4), the
+    trials' initial yaw and V0 (docs/BAYES.md, "Campaigns unlike the built-in ones").
+
+    Parameters
+    ----------
+    z : ndarray (chain, draw, n)
+    L : ndarray (n, n)
+        The whitening factor (:class:`~.model.Whitening`).
+    names : list of str
+        The physical quantity of each coordinate (:func:`latent_names`).
+    directions : int
+        Eigen-directions reported, the widest first.
+    listed : int
+        Physical quantities listed per direction, the most correlated first.
+
+    Returns
+    -------
+    dict
+        ``variance_range`` (smallest and largest eigenvalue of ``cov(z)``); per direction
+        ``variance``, ``excess_kurtosis``, ``skewness``, ``ess_bulk`` of the draws'
+        projection on it, and ``correlation``: each physical quantity's correlation with
+        that projection (the posterior sds it moves by when the draw moves one posterior
+        sd along the direction), the strongest first; ``curved`` when any direction passes
+        :data:`CURVED_VARIANCE_RATIO` or :data:`CURVED_EXCESS_KURTOSIS`.
+    """
+    from arviz_stats.base import array_stats
+
+    z = np.asarray(z, float)
+    nc, nd, n = z.shape
+    flat = z.reshape(nc * nd, n)
+    flat = flat - flat.mean(0)
+    cz = np.atleast_2d(np.cov(flat.T))
+    w, V = np.linalg.eigh(cz)
+    # Posterior sds of the physical quantities: diag(L cov(z) L^T).
+    sd_phys = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", L, cz, L), 1e-300))
+    out = []
+    for k in np.argsort(w)[::-1][:directions]:
+        u = flat @ V[:, k]
+        su = float(np.std(u))
+        m2 = float(np.mean(u**2))
+        kurt = float(np.mean(u**4) / m2**2 - 3.0) if m2 > 0 else 0.0
+        skew = float(np.mean(u**3) / m2**1.5) if m2 > 0 else 0.0
+        corr = (L @ V[:, k]) * math.sqrt(max(w[k], 0.0)) / sd_phys
+        top = np.argsort(-np.abs(corr))[:listed]
+        out.append({"variance": float(w[k]), "excess_kurtosis": kurt, "skewness": skew,
+                    "ess_bulk": float(array_stats.ess(u.reshape(nc, nd), method="bulk")) if su > 0 else float("nan"),
+                    "correlation": {names[j]: float(corr[j]) for j in top}})
+    curved = any(d["variance"] > CURVED_VARIANCE_RATIO or d["excess_kurtosis"] > CURVED_EXCESS_KURTOSIS for d in out)
+    return {"variance_range": [float(w.min()), float(w.max())], "directions": out, "curved": bool(curved),
+            "thresholds": {"variance_ratio": CURVED_VARIANCE_RATIO, "excess_kurtosis": CURVED_EXCESS_KURTOSIS}}
+
+
+def sampler_geometry(campaign_model: CampaignModel, post: xr.Dataset, **kwargs: Any) -> dict[str, Any]:
+    """:func:`whitened_geometry` of a NUTS posterior group (its ``z``) with the model's whitening."""
+    cm = campaign_model
+    return whitened_geometry(post["z"].values, cm.whitening.L, latent_names(cm), **kwargs)
+
+
 def _normal_logpdf(x, mu, sd):
     return -0.5 * ((x - mu) / sd) ** 2 - np.log(sd) - 0.5 * math.log(2.0 * math.pi)
 
@@ -201,5 +292,6 @@ def log_prior_terms(campaign_model: CampaignModel, post: xr.Dataset) -> xr.Datas
     return xr.Dataset(out, coords={"chain": post.chain, "draw": post.draw, "trial": list(cm.trial_ids)})
 
 
-__all__ = ["constant_data", "envelope_pressures", "log_prior_terms", "noise_scales", "observed_data",
-           "per_trial_values", "pointwise_loglik", "prior_group", "with_pooling_scales"]
+__all__ = ["constant_data", "envelope_pressures", "latent_names", "log_prior_terms", "noise_scales", "observed_data",
+           "per_trial_values", "pointwise_loglik", "prior_group", "sampler_geometry", "whitened_geometry",
+           "with_pooling_scales"]

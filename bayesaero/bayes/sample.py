@@ -13,7 +13,9 @@ least-squares fit (``estimate`` = posterior mean, ``sd``) plus ``mean`` and ``hd
 (the highest-density 90 % interval; ArviZ's default would be the 89 % ETI), and under
 ``hierarchy`` per pooled weight the pooling scale ``tau``, the per-model ``deviation`` and
 ``per_model`` value (shared + deviation) (:func:`.summary.estimates`).
-``diagnostics.json`` adds ``envelope_pressure`` (:func:`.draws.envelope_pressures`).
+``diagnostics.json`` adds ``envelope_pressure`` (:func:`.draws.envelope_pressures`) and
+``sampler_geometry``, how far the posterior is from the Gaussian the chains were whitened
+for (:func:`.draws.whitened_geometry`; a curved ridge is a warning).
 Every file is written to a temporary name and moved into place with ``os.replace``, so an
 interrupted run leaves no half file.
 """
@@ -39,7 +41,7 @@ from ..processes import die_with_parent
 from ..problem.estimates import ESTIMATES_FILE, write_estimates
 from ..tomlfile import write_atomic
 from .draws import (constant_data, envelope_pressures, log_prior_terms, observed_data, pointwise_loglik, prior_group,
-                    with_pooling_scales)
+                    sampler_geometry, with_pooling_scales)
 from .model import CampaignModel, build_model
 from .posterior import identifiability
 from .predictive import posterior_predictive, predictive_check
@@ -394,6 +396,7 @@ def sample(campaign: Campaign, out_dir: str | Path | None = None, *, draws: int 
     diag = diagnostics(tree, wall, list(cm.free), var_names=("aero", "x0", "sigma_radar", "sigma_magnetometer")
                        + hier_vars)
     diag["envelope_pressure"] = envelope_pressures(cm, post)
+    diag["sampler_geometry"] = sampler_geometry(cm, post)
     diag["converged"], diag["problems"], diag["warnings"] = convergence(diag, chains)
     diag["resumed_chains"] = resumed
     diag["start"] = cm.start_source

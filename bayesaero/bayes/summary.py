@@ -173,7 +173,8 @@ def convergence(diag: Mapping[str, Any], chains: int) -> tuple[bool, list[str], 
 
     ``problems`` (not converged): R-hat above :data:`RHAT_MAX`, bulk or tail ESS below
     :data:`ESS_PER_CHAIN_MIN` per chain, divergences above :data:`DIVERGENCE_FRACTION_MAX`
-    of the draws. ``warnings``: any divergence below that, trees at the maximum depth.
+    of the draws. ``warnings``: any divergence below that, trees at the maximum depth, a
+    curved posterior (``sampler_geometry``, :func:`.draws.whitened_geometry`).
     R-hat needs two chains: a single chain is reported, never called converged.
     """
     problems, warnings_ = [], []
@@ -197,6 +198,14 @@ def convergence(diag: Mapping[str, Any], chains: int) -> tuple[bool, list[str], 
     depth = diag.get("tree_depth") or {}
     if depth.get("max", 0) >= 10:
         warnings_.append(f"trees reached depth {depth['max']} (the sampler's limit): check the mass matrix")
+    geometry = diag.get("sampler_geometry") or {}
+    if geometry.get("curved"):
+        worst = max(geometry["directions"], key=lambda e: max(e["variance"], 1.0 + e["excess_kurtosis"]))
+        what = ", ".join(list(worst["correlation"])[:4])
+        warnings_.append(f"the posterior is curved along a direction of {what} (variance {worst['variance']:.1f} "
+                         f"times that of the Gaussian the chains were whitened for, excess kurtosis "
+                         f"{worst['excess_kurtosis']:.1f}, ESS {worst['ess_bulk']:.0f}): no mass matrix removes a curved ridge, so NUTS mixes slowly "
+                         "along it and more draws, not more tuning, raise its ESS (diagnostics.json, sampler_geometry)")
     return not problems, problems, warnings_
 
 

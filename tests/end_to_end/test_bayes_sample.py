@@ -142,7 +142,7 @@ def test_posterior_predictive_covers_the_measurements(run):
 def test_convergence_verdict_and_provenance_are_written(run):
     """diagnostics.json and estimates.json say whether the posterior converged and why not;
     posterior_identifiability.json holds the correlation of the sampled weights."""
-    _, out, _ = run
+    _, out, tree = run
     diag = json.loads((out / "diagnostics.json").read_text())
     est = json.loads((out / "estimates.json").read_text())
     assert isinstance(diag["converged"], bool) and est["converged"] == diag["converged"]
@@ -151,6 +151,15 @@ def test_convergence_verdict_and_provenance_are_written(run):
     assert diag["settings"]["target_accept"] == TARGET_ACCEPT == 0.9  # the default the sampler was given
     ident = json.loads((out / "posterior_identifiability.json").read_text())
     assert ident["names"] == FREE and np.allclose(np.diag(ident["correlation"]), 1.0)
+    # The geometry of the sampled z: 3 weights, 1 contrast, 9 initial states per trial.
+    geometry = diag["sampler_geometry"]
+    assert len(geometry["directions"]) == 3 and isinstance(geometry["curved"], bool)
+    lo, hi = geometry["variance_range"]
+    assert 0.0 < lo <= hi
+    named = {n for d in geometry["directions"] for n in d["correlation"]}
+    states = {f"x0[{t},{s}]" for t in tree["posterior"]["trial"].values
+              for s in ("V0", "alpha0", "beta0", "p0", "q0", "r0", "phi0", "theta0", "psi0")}
+    assert named and named <= set(FREE) | {"Cmq0 contrast 0"} | states, named
 
 
 def test_convergence_rules():

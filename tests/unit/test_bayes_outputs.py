@@ -54,3 +54,65 @@ def test_per_model_deviation_enters_the_pressure():
     p = envelope_pressures(cm, post)["Cmq"]
     assert p["near_upper"] == 0.0 and p["per_model"]["B"]["near_upper"] == 1.0
     assert p["per_model"]["A"]["near_upper"] == 0.0 and p["pressed"]
+
+
+def _whitened_draws(rng, n=4000, dim=4):
+    return rng.standard_normal((2, n // 2, dim))
+
+
+def test_geometry_of_the_gaussian_the_sampler_was_whitened_for_is_not_curved():
+    """Draws of N(0, I) in z: every eigenvalue near 1, no excess kurtosis, not curved."""
+    from bayesaero.bayes.draws import whitened_geometry
+
+    rng = np.random.default_rng(0)
+    g = whitened_geometry(_whitened_draws(rng), np.eye(4), ["a", "b", "c", "d"])
+    lo, hi = g["variance_range"]
+    assert 0.85 < lo <= hi < 1.15, g["variance_range"]
+    assert not g["curved"]
+    assert all(abs(d["excess_kurtosis"]) < 0.3 for d in g["directions"])
+
+
+def test_geometry_names_a_direction_wider_than_the_whitening_and_what_it_moves():
+    """A posterior 3 times wider than the whitening along z1 (a variance of 9) is flagged,
+    and the quantities it moves are named through L (here L maps z1 onto "b" and "c")."""
+    from bayesaero.bayes.draws import whitened_geometry
+
+    rng = np.random.default_rng(1)
+    z = _whitened_draws(rng)
+    z[..., 1] *= 3.0
+    L = np.eye(4)
+    L[2, 1] = 1.0  # c = z2 + z1: c moves with the wide direction too
+    g = whitened_geometry(z, L, ["a", "b", "c", "d"])
+    top = g["directions"][0]
+    assert 8.0 < top["variance"] < 10.0 and g["curved"]
+    assert list(top["correlation"])[:2] in (["b", "c"], ["c", "b"])
+    assert abs(top["correlation"]["b"]) > 0.99  # b is z1 alone
+
+
+def test_geometry_flags_heavy_tails_of_a_curved_ridge_at_unit_variance():
+    """A banana, z2 = (z1^2 - 1)/sqrt(2) + small noise rescaled to unit variance, has the
+    variance the whitening assumed but heavy tails along z2: flagged by the kurtosis."""
+    from bayesaero.bayes.draws import whitened_geometry
+
+    rng = np.random.default_rng(2)
+    z = _whitened_draws(rng)
+    ridge = (z[..., 0] ** 2 - 1.0) / np.sqrt(2.0) + 0.1 * z[..., 1]
+    z[..., 1] = ridge / ridge.std()
+    g = whitened_geometry(z, np.eye(4), ["a", "b", "c", "d"])
+    assert g["curved"]
+    assert max(d["excess_kurtosis"] for d in g["directions"]) > 2.0
+
+
+def test_a_curved_posterior_is_a_warning_not_a_problem():
+    """The convergence verdict is unchanged; the warning names the quantities of the direction."""
+    from bayesaero.bayes.summary import convergence
+
+    good = {"rhat": {"a": 1.002}, "ess_bulk": {"a": 900.0}, "ess_tail": {"a": 800.0}, "divergences": 0,
+            "divergence_fraction": 0.0, "tree_depth": {"max": 5}}
+    geometry = {"curved": True, "directions": [
+        {"variance": 24.4, "excess_kurtosis": 1.6, "ess_bulk": 295.0, "correlation": {"CD4": 0.09, "x0[a,beta0]": -0.06}},
+        {"variance": 1.2, "excess_kurtosis": 0.1, "ess_bulk": 1200.0, "correlation": {"Cma0": 0.2}}]}
+    ok, problems, warnings = convergence(good | {"sampler_geometry": geometry}, 2)
+    assert ok and not problems
+    assert len(warnings) == 1 and "CD4, x0[a,beta0]" in warnings[0] and "24.4" in warnings[0]
+    assert convergence(good | {"sampler_geometry": geometry | {"curved": False}}, 2) == (True, [], [])

@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/bench_geometry.py [--campaign finner20-one-mach] [--work DIR]
                                         [--tune 300] [--draws 300] [--out benchmarks/geometry.json]
+                                        [--geometry-only]
 
 Needs the campaign's full posterior, ``--work/<campaign>/posterior/posterior.nc``, and its
 fit, as :mod:`bench_campaigns` leaves them.
@@ -12,7 +13,8 @@ fit, as :mod:`bench_campaigns` leaves them.
 1. The geometry of that posterior in the sampler's ``z``
    (:func:`bayesaero.bayes.draws.whitened_geometry`). The factor ``L`` is recovered from
    the draws, in which the physical values are linear in ``z``. The residual of that
-   regression is recorded.
+   regression is recorded. ``--geometry-only`` recomputes this item alone into the
+   existing file (seconds), keeping its runs.
 2. Two short runs of the same density, with the integration steps of the full run, two
    chains, seed 1, target acceptance 0.9, low-rank adaptation:
    - ``mode``: the default, chains started at the posterior mode and whitened by its
@@ -32,6 +34,7 @@ not asserted.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -109,6 +112,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tune", type=int, default=300)
     ap.add_argument("--draws", type=int, default=300)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "geometry.json")
+    ap.add_argument("--geometry-only", action="store_true", help="item 1 alone, into the existing --out")
     args = ap.parse_args(argv)
     nc_path = args.work / args.campaign / "posterior" / "posterior.nc"
     if not nc_path.is_file():
@@ -120,11 +124,21 @@ def main(argv=None) -> int:
         step_da = tree["constant_data"]["step_s"]
         steps = dict(zip(map(str, step_da["trial"].values), map(float, step_da.values)))
 
+    z = post["z"].values
+    if args.geometry_only:
+        cm = build_model(campaign, init=estimates, step_s=steps)  # the order of the sampled vector
+        X = physical_draws(cm, post)
+        L_full, resid = recovered_factor(z.reshape(-1, z.shape[-1]), X)
+        payload = json.loads(args.out.read_text()) | {
+            "full_posterior_geometry": whitened_geometry(z, L_full, latent_names(cm)),
+            "factor_regression_max_residual_over_sd": resid, "geometry_machine": machine_info()}
+        write_atomic(args.out, payload)
+        print(f"{args.campaign}: item 1 recomputed into {args.out}")
+        return 0
     # Item 2's first arm gives the model, and with it the order of the sampled vector.
     t = time.perf_counter()
     cm_mode, note = start_model(campaign, estimates, "mode", {"step_s": steps})
     mode_build_s = time.perf_counter() - t
-    z = post["z"].values
     X = physical_draws(cm_mode, post)
     L_full, resid = recovered_factor(z.reshape(-1, z.shape[-1]), X)
     geometry = whitened_geometry(z, L_full, latent_names(cm_mode))

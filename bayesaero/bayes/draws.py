@@ -153,12 +153,12 @@ def envelope_pressures(campaign_model: CampaignModel, post: xr.Dataset, *,
     return out
 
 
-#: A direction of the sampler's ``z`` is called curved when the posterior's variance along
-#: it is this many times what the whitening assumed (1 for the Gaussian at the mode) ...
-CURVED_VARIANCE_RATIO = 4.0
-#: ... or when its excess kurtosis exceeds this (0 for a Gaussian; the sampling error of
-#: the estimate from 2000 draws of a Gaussian is about 0.11, so 1 is far outside it).
+#: A direction of the sampler's ``z`` is called curved when the excess kurtosis of the
+#: draws along it exceeds this (0 for a Gaussian) ...
 CURVED_EXCESS_KURTOSIS = 1.0
+#: ... and this many standard errors of the estimate, ``sqrt(24 / ESS)`` for a Gaussian
+#: (0.11 for 2000 independent draws; a short run's 1 would be noise).
+CURVED_KURTOSIS_STANDARD_ERRORS = 4.0
 
 
 def latent_names(campaign_model: CampaignModel) -> list[str]:
@@ -182,10 +182,11 @@ def whitened_geometry(z: np.ndarray, L: np.ndarray, names: list[str], *, directi
     ``z`` (chain, draw, n) are draws of the sampler's coordinates, with ``(weights, x0) =
     center + L z`` and ``L`` from the posterior mode's curvature, so that a Gaussian
     posterior has ``cov(z) = I``. The eigen-decomposition of the draws' ``cov(z)`` says
-    where it is not: a linear correlation the whitening missed is an eigenvalue far
-    from 1, which a mass matrix corrects. A curved ridge shows as excess kurtosis and a
-    variance several times the mode's along a direction; no mass matrix (a linear change
-    of coordinates) removes it, and NUTS mixes slowly along it. On issue 12's benchmark
+    where it is not. A linear correlation the whitening missed is an eigenvalue far from
+    1 along a Gaussian direction, which the sampler's mass matrix corrects. A curved ridge
+    shows as heavy tails (excess kurtosis) along a direction, there with a variance
+    several times the mode's; no mass matrix (a linear change of coordinates) removes it,
+    and NUTS mixes slowly along it. On issue 12's benchmark
     campaigns the widest such direction involves the yaw-drag weights (CD3, CD4), the
     trials' initial yaw and V0 (docs/BAYES.md, "Campaigns unlike the built-in ones").
 
@@ -208,8 +209,9 @@ def whitened_geometry(z: np.ndarray, L: np.ndarray, names: list[str], *, directi
         ``variance``, ``excess_kurtosis``, ``skewness``, ``ess_bulk`` of the draws'
         projection on it, and ``correlation``: each physical quantity's correlation with
         that projection (the posterior sds it moves by when the draw moves one posterior
-        sd along the direction), the strongest first; ``curved`` when any direction passes
-        :data:`CURVED_VARIANCE_RATIO` or :data:`CURVED_EXCESS_KURTOSIS`.
+        sd along the direction), the strongest first; ``curved`` when a direction's excess
+        kurtosis passes :data:`CURVED_EXCESS_KURTOSIS` and
+        :data:`CURVED_KURTOSIS_STANDARD_ERRORS` standard errors.
     """
     from arviz_stats.base import array_stats
 
@@ -233,9 +235,13 @@ def whitened_geometry(z: np.ndarray, L: np.ndarray, names: list[str], *, directi
         out.append({"variance": float(w[k]), "excess_kurtosis": kurt, "skewness": skew,
                     "ess_bulk": float(array_stats.ess(u.reshape(nc, nd), method="bulk")) if su > 0 else float("nan"),
                     "correlation": {names[j]: float(corr[j]) for j in top}})
-    curved = any(d["variance"] > CURVED_VARIANCE_RATIO or d["excess_kurtosis"] > CURVED_EXCESS_KURTOSIS for d in out)
-    return {"variance_range": [float(w.min()), float(w.max())], "directions": out, "curved": bool(curved),
-            "thresholds": {"variance_ratio": CURVED_VARIANCE_RATIO, "excess_kurtosis": CURVED_EXCESS_KURTOSIS}}
+    for d in out:
+        se = math.sqrt(24.0 / d["ess_bulk"]) if d["ess_bulk"] > 0 else math.inf
+        d["curved"] = bool(d["excess_kurtosis"] > max(CURVED_EXCESS_KURTOSIS, CURVED_KURTOSIS_STANDARD_ERRORS * se))
+    return {"variance_range": [float(w.min()), float(w.max())], "directions": out,
+            "curved": any(d["curved"] for d in out),
+            "thresholds": {"excess_kurtosis": CURVED_EXCESS_KURTOSIS,
+                           "kurtosis_standard_errors": CURVED_KURTOSIS_STANDARD_ERRORS}}
 
 
 def sampler_geometry(campaign_model: CampaignModel, post: xr.Dataset, **kwargs: Any) -> dict[str, Any]:

@@ -200,7 +200,7 @@ def convergence(diag: Mapping[str, Any], chains: int) -> tuple[bool, list[str], 
         warnings_.append(f"trees reached depth {depth['max']} (the sampler's limit): check the mass matrix")
     geometry = diag.get("sampler_geometry") or {}
     if geometry.get("curved"):
-        worst = max(geometry["directions"], key=lambda e: max(e["variance"], 1.0 + e["excess_kurtosis"]))
+        worst = max((d for d in geometry["directions"] if d.get("curved")), key=lambda d: d["excess_kurtosis"])
         what = ", ".join(list(worst["correlation"])[:4])
         warnings_.append(f"the posterior is curved along a direction of {what} (variance {worst['variance']:.1f} "
                          f"times that of the Gaussian the chains were whitened for, excess kurtosis "

@@ -73,8 +73,9 @@ def test_geometry_of_the_gaussian_the_sampler_was_whitened_for_is_not_curved():
 
 
 def test_geometry_names_a_direction_wider_than_the_whitening_and_what_it_moves():
-    """A posterior 3 times wider than the whitening along z1 (a variance of 9) is flagged,
-    and the quantities it moves are named through L (here L maps z1 onto "b" and "c")."""
+    """A Gaussian 3 times wider than the whitening along z1 (a variance of 9) is the widest
+    direction, with the quantities it moves named through L (here L maps z1 onto "b" and
+    "c"); Gaussian, it is not curved (a mass matrix corrects it)."""
     from bayesaero.bayes.draws import whitened_geometry
 
     rng = np.random.default_rng(1)
@@ -84,7 +85,7 @@ def test_geometry_names_a_direction_wider_than_the_whitening_and_what_it_moves()
     L[2, 1] = 1.0  # c = z2 + z1: c moves with the wide direction too
     g = whitened_geometry(z, L, ["a", "b", "c", "d"])
     top = g["directions"][0]
-    assert 8.0 < top["variance"] < 10.0 and g["curved"]
+    assert 8.0 < top["variance"] < 10.0 and not g["curved"]
     assert list(top["correlation"])[:2] in (["b", "c"], ["c", "b"])
     assert abs(top["correlation"]["b"]) > 0.99  # b is z1 alone
 
@@ -100,7 +101,20 @@ def test_geometry_flags_heavy_tails_of_a_curved_ridge_at_unit_variance():
     z[..., 1] = ridge / ridge.std()
     g = whitened_geometry(z, np.eye(4), ["a", "b", "c", "d"])
     assert g["curved"]
-    assert max(d["excess_kurtosis"] for d in g["directions"]) > 2.0
+    assert max(d["excess_kurtosis"] for d in g["directions"] if d["curved"]) > 2.0
+
+
+def test_a_short_run_is_not_called_curved_for_the_noise_of_its_kurtosis():
+    """40 draws of a Student-t with 8 degrees of freedom (excess kurtosis 1.5): this seed's
+    widest direction has an excess kurtosis of 1.9 at an ESS of 38, within 4 standard
+    errors (4 sqrt(24/38) = 3.2) of a Gaussian's. Above 1, yet not called curved."""
+    from bayesaero.bayes.draws import whitened_geometry
+
+    rng = np.random.default_rng(4)
+    z = rng.standard_t(8, size=(2, 20, 3))
+    g = whitened_geometry(z, np.eye(3), ["a", "b", "c"])
+    assert max(d["excess_kurtosis"] for d in g["directions"]) > 1.0  # the bare threshold would flag it
+    assert not g["curved"]
 
 
 def test_a_curved_posterior_is_a_warning_not_a_problem():
@@ -110,8 +124,9 @@ def test_a_curved_posterior_is_a_warning_not_a_problem():
     good = {"rhat": {"a": 1.002}, "ess_bulk": {"a": 900.0}, "ess_tail": {"a": 800.0}, "divergences": 0,
             "divergence_fraction": 0.0, "tree_depth": {"max": 5}}
     geometry = {"curved": True, "directions": [
-        {"variance": 24.4, "excess_kurtosis": 1.6, "ess_bulk": 295.0, "correlation": {"CD4": 0.09, "x0[a,beta0]": -0.06}},
-        {"variance": 1.2, "excess_kurtosis": 0.1, "ess_bulk": 1200.0, "correlation": {"Cma0": 0.2}}]}
+        {"variance": 24.4, "excess_kurtosis": 1.6, "ess_bulk": 295.0, "correlation": {"CD4": 0.09, "x0[a,beta0]": -0.06},
+         "curved": True},
+        {"variance": 1.2, "excess_kurtosis": 0.1, "ess_bulk": 1200.0, "correlation": {"Cma0": 0.2}, "curved": False}]}
     ok, problems, warnings = convergence(good | {"sampler_geometry": geometry}, 2)
     assert ok and not problems
     assert len(warnings) == 1 and "CD4, x0[a,beta0]" in warnings[0] and "24.4" in warnings[0]

@@ -22,9 +22,10 @@ fit, as :mod:`bench_campaigns` leaves them.
    - ``draws_covariance``: centred at the full posterior's mean and whitened by its draws'
      covariance, the best linear preconditioner there is.
 
-   For each it records the leapfrog steps, the final step sizes, the lowest bulk ESS of
-   the weights and initial states and which quantities have it, the ESS per leapfrog
-   step, and the eigenvalue range of the draws' ``cov(z)``.
+   For each it records the leapfrog steps, the final step sizes, the bulk ESS of the
+   weights and initial states (:func:`bayesaero.bayes.summary.diagnostics`) and the lowest
+   of them per leapfrog step, and the run's own ``sampler_geometry`` (its ``cov(z)``
+   eigenvalue range among it).
 
 If a mass matrix could mend the posterior, ``draws_covariance`` would have several times
 the ESS per step of ``mode``. The file is written atomically. The numbers are measured,
@@ -64,37 +65,43 @@ def recovered_factor(z: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, float]:
     return coef[1:].T, float(resid.max())
 
 
+def full_geometry(cm, post) -> tuple[dict, np.ndarray, float]:
+    """Item 1: the geometry of a posterior sampled by another build of ``cm``'s density.
+
+    Returns the geometry, the physical draws (:func:`physical_draws`) and the regression's
+    largest residual. ``L`` comes from the draws, not from ``cm``, whose whitening may differ
+    from the one the draws were sampled with.
+    """
+    from bayesaero.bayes.draws import latent_names, whitened_geometry
+
+    z = post["z"].values
+    X = physical_draws(cm, post)
+    L, resid = recovered_factor(z.reshape(-1, z.shape[-1]), X)
+    return whitened_geometry(z, L, latent_names(cm)), X, resid
+
+
 def short_run(cm, tune: int, draws: int) -> dict:
     """Two chains of ``cm`` (item 2): what they cost and how well they mix."""
-    from arviz_stats.base import array_stats
-
+    from bayesaero.bayes.draws import sampler_geometry
     from bayesaero.bayes.sample import _sample_chains
+    from bayesaero.bayes.summary import diagnostics
 
     kwargs = dict(draws=draws, tune=tune, nuts_sampler="nutpie", progressbar=False, compute_convergence_checks=False,
                   nuts={"target_accept": 0.9, "adaptation": "low_rank"})
     t = time.perf_counter()
     tree, _ = _sample_chains(cm.pymc_model, kwargs, 2, 1, 2, processes=True, chain_dir=None, tags={})
     wall = time.perf_counter() - t
-    post, stats = tree["posterior"].to_dataset(), tree["sample_stats"].to_dataset()
-    ess = {}
-    for var in ("aero", "x0"):
-        a = post[var].values.reshape(2, draws, -1)
-        labels = ([str(p) for p in post["parameter"].values] if var == "aero" else
-                  [f"x0[{t},{s}]" for t in post["trial"].values for s in post["state"].values])
-        for j, label in enumerate(labels):
-            if label in cm.free or var == "x0":
-                ess[label] = float(array_stats.ess(a[:, :, j], method="bulk"))
+    diag = diagnostics(tree, wall, list(cm.free), var_names=("aero", "x0"))
+    stats = tree["sample_stats"].to_dataset()
     steps = [int(s) for s in stats["n_steps"].values.sum(axis=1)]
-    z = post["z"].values
-    w = np.linalg.eigvalsh(np.cov(z.reshape(-1, z.shape[-1]).T))
-    worst = sorted(ess, key=ess.get)[:5]
+    ess = diag["ess_bulk"]
+    lowest = sorted(ess, key=ess.get)[:5]
     return {"wall_s": round(wall, 1), "leapfrog_steps": steps,
             "steps_per_draw": [round(s / draws, 1) for s in steps],
             "step_size": [float(s) for s in stats["step_size"].values[:, -1]],
-            "divergences": int(stats["diverging"].values.sum()),
-            "min_ess_bulk": min(ess.values()), "lowest": {k: round(ess[k], 1) for k in worst},
-            "min_ess_per_step": min(ess.values()) / sum(steps), "ess_bulk": ess,
-            "cov_z_eigenvalues": [float(w.min()), float(w.max())]}
+            "divergences": diag["divergences"], "min_ess_bulk": diag["min_ess_bulk"],
+            "lowest": {k: round(ess[k], 1) for k in lowest}, "min_ess_per_step": diag["min_ess_bulk"] / sum(steps),
+            "ess_bulk": ess, "geometry": sampler_geometry(cm, tree["posterior"].to_dataset())}
 
 
 def main(argv=None) -> int:
@@ -102,7 +109,6 @@ def main(argv=None) -> int:
     from bench_step_cost import _prepared
     from run import machine_info, write_atomic
 
-    from bayesaero.bayes.draws import latent_names, whitened_geometry
     from bayesaero.bayes.model import Whitening, build_model
     from bayesaero.bayes.sample import start_model
 
@@ -124,14 +130,12 @@ def main(argv=None) -> int:
         step_da = tree["constant_data"]["step_s"]
         steps = dict(zip(map(str, step_da["trial"].values), map(float, step_da.values)))
 
-    z = post["z"].values
     if args.geometry_only:
         cm = build_model(campaign, init=estimates, step_s=steps)  # the order of the sampled vector
-        X = physical_draws(cm, post)
-        L_full, resid = recovered_factor(z.reshape(-1, z.shape[-1]), X)
+        geometry, _, resid = full_geometry(cm, post)
         payload = json.loads(args.out.read_text()) | {
-            "full_posterior_geometry": whitened_geometry(z, L_full, latent_names(cm)),
-            "factor_regression_max_residual_over_sd": resid, "geometry_machine": machine_info()}
+            "full_posterior_geometry": geometry, "factor_regression_max_residual_over_sd": resid,
+            "geometry_machine": machine_info()}
         write_atomic(args.out, payload)
         print(f"{args.campaign}: item 1 recomputed into {args.out}")
         return 0
@@ -139,9 +143,7 @@ def main(argv=None) -> int:
     t = time.perf_counter()
     cm_mode, note = start_model(campaign, estimates, "mode", {"step_s": steps})
     mode_build_s = time.perf_counter() - t
-    X = physical_draws(cm_mode, post)
-    L_full, resid = recovered_factor(z.reshape(-1, z.shape[-1]), X)
-    geometry = whitened_geometry(z, L_full, latent_names(cm_mode))
+    geometry, X, resid = full_geometry(cm_mode, post)
 
     cov = np.cov(X.T)
     cm_draws = build_model(campaign, init=estimates, step_s=steps,
@@ -160,7 +162,8 @@ def main(argv=None) -> int:
           f"{geometry['variance_range'][1]:.1f}, curved {geometry['curved']}")
     for name, a in arms.items():
         print(f"  {name}: steps a draw {a['steps_per_draw']}, min ESS {a['min_ess_bulk']:.0f} "
-              f"({next(iter(a['lowest']))}), cov(z) {a['cov_z_eigenvalues'][0]:.2f}-{a['cov_z_eigenvalues'][1]:.1f}")
+              f"({next(iter(a['lowest']))}), cov(z) {a['geometry']['variance_range'][0]:.2f}-"
+              f"{a['geometry']['variance_range'][1]:.1f}")
     print(f"  min ESS per step, draws' covariance over mode: {ratio:.2f}; written {args.out}")
     return 0
 

@@ -214,6 +214,7 @@ def whitened_geometry(z: np.ndarray, L: np.ndarray, names: list[str], *, directi
         :data:`CURVED_KURTOSIS_STANDARD_ERRORS` standard errors.
     """
     from arviz_stats.base import array_stats
+    from scipy import stats
 
     z = np.asarray(z, float)
     nc, nd, n = z.shape
@@ -226,14 +227,10 @@ def whitened_geometry(z: np.ndarray, L: np.ndarray, names: list[str], *, directi
     out = []
     for k in np.argsort(w)[::-1][:directions]:
         u = flat @ V[:, k]
-        su = float(np.std(u))
-        m2 = float(np.mean(u**2))
-        kurt = float(np.mean(u**4) / m2**2 - 3.0) if m2 > 0 else 0.0
-        skew = float(np.mean(u**3) / m2**1.5) if m2 > 0 else 0.0
         corr = (L @ V[:, k]) * math.sqrt(max(w[k], 0.0)) / sd_phys
         top = np.argsort(-np.abs(corr))[:listed]
-        out.append({"variance": float(w[k]), "excess_kurtosis": kurt, "skewness": skew,
-                    "ess_bulk": float(array_stats.ess(u.reshape(nc, nd), method="bulk")) if su > 0 else float("nan"),
+        out.append({"variance": float(w[k]), "excess_kurtosis": float(stats.kurtosis(u)),
+                    "skewness": float(stats.skew(u)), "ess_bulk": float(array_stats.ess(u.reshape(nc, nd), method="bulk")),
                     "correlation": {names[j]: float(corr[j]) for j in top}})
     for d in out:
         se = math.sqrt(24.0 / d["ess_bulk"]) if d["ess_bulk"] > 0 else math.inf
